@@ -47,7 +47,12 @@ pub enum Ends {
 /// A small tapered vessel with a stenosis and varying stiffness, non-uniform mesh, and a
 /// smooth flux pulse; every term of the scheme is active.
 pub fn small_problem(beta1: f64, ends: Ends, n_steps: usize) -> Problem {
-    let n_el = 24;
+    small_problem_n(beta1, ends, n_steps, 24)
+}
+
+/// [`small_problem`] on `n_el` elements (the vectorized passes work on blocks of four nodes:
+/// other counts exercise their remainders).
+pub fn small_problem_n(beta1: f64, ends: Ends, n_steps: usize, n_el: usize) -> Problem {
     let z: Vec<f64> = (0..=n_el)
         .map(|i| {
             let x = i as f64 / n_el as f64;

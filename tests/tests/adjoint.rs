@@ -9,7 +9,7 @@
 
 use tg1d_core::adjoint::{gradient, misfit, tangent, InputVector};
 use tg1d_core::model::{Condition, Problem};
-use tg1d_tests::{small_observations, small_problem, Ends, Rng};
+use tg1d_tests::{small_observations, small_problem, small_problem_n, Ends, Rng};
 
 fn random_direction(p: &Problem, seed: u64) -> InputVector {
     let mut rng = Rng::new(seed);
@@ -100,6 +100,31 @@ fn dot_product_tangent_linear_against_adjoint() {
                 tl.dj, ad
             );
             assert!(rel <= 1e-12, "dot-product test failed: rel {rel:e}");
+        }
+    }
+}
+
+/// The same test on meshes of 2, 3, 5, 6, 7, 9 and 26 elements: every remainder of the node,
+/// element and unknown counts modulo the four lanes of the vectorized passes, and meshes
+/// smaller than one block.
+#[test]
+fn dot_product_for_every_block_remainder() {
+    for n_el in [2, 3, 5, 6, 7, 9, 26] {
+        for (beta1, ends) in [(0.5, Ends::FluxPressure), (0.6, Ends::AreaFlux)] {
+            let p = small_problem_n(beta1, ends, 60, n_el);
+            let obs = small_observations(&p);
+            let (_, g, _) = gradient(&p, &obs, None).unwrap();
+            for seed in 1..3 {
+                let d = random_direction(&p, seed);
+                let tl = tangent(&p, &obs, &d).unwrap();
+                let ad = g.dot(&d);
+                let rel = (tl.dj - ad).abs() / tl.dj.abs().max(ad.abs());
+                assert!(
+                    rel <= 1e-12,
+                    "{n_el} elements, beta1={beta1} {ends:?} seed {seed}: TL {:e} adjoint {ad:e} rel {rel:e}",
+                    tl.dj
+                );
+            }
         }
     }
 }

@@ -44,6 +44,7 @@ pub mod observe;
 pub mod optim;
 pub mod params;
 pub mod reference;
+pub(crate) mod simd;
 pub mod study;
 pub mod validation;
 pub mod wall_law;

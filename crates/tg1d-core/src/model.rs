@@ -276,10 +276,35 @@ impl Series {
             return None;
         }
         let tt = tt.clamp(t0, t1);
-        let k = self.t.partition_point(|&x| x <= tt).clamp(1, n - 1) - 1;
+        let k = last_at_or_before(&self.t, tt).min(n - 2);
         let w = ((tt - self.t[k]) / (self.t[k + 1] - self.t[k])).clamp(0.0, 1.0);
         Some((k, w))
     }
+}
+
+/// The last index `k` with `t[k] <= tt`, for sorted `t` and `t[0] <= tt <= t[n-1]`: the same
+/// index as `partition_point(|x| x <= tt) - 1`. Guessed by linear interpolation first and
+/// corrected by a short walk (one or two comparisons for evenly spaced samples, as the
+/// stepper asks once per step), with the binary search as the fallback.
+#[inline]
+fn last_at_or_before(t: &[f64], tt: f64) -> usize {
+    let n = t.len();
+    let (t0, t1) = (t[0], t[n - 1]);
+    let guess = ((tt - t0) / (t1 - t0) * (n - 1) as f64).floor();
+    // NaN or out of range (t1 == t0 cannot happen: the times increase) -> the fallback
+    if guess >= 0.0 && guess < n as f64 {
+        let mut g = guess as usize;
+        for _ in 0..8 {
+            if t[g] > tt {
+                g -= 1; // t[0] <= tt, so g > 0 here
+            } else if g + 1 < n && t[g + 1] <= tt {
+                g += 1;
+            } else {
+                return g;
+            }
+        }
+    }
+    t.partition_point(|&x| x <= tt).max(1) - 1
 }
 
 /// A physical boundary condition (SPEC §4).
@@ -509,5 +534,32 @@ impl Problem {
     /// Time of step `n`.
     pub fn time(&self, n: usize) -> f64 {
         n as f64 * self.dt
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolated_search_is_the_binary_search() {
+        // evenly spaced, clustered and geometric samples; queries on, between and at the ends
+        let mut grids: Vec<Vec<f64>> = vec![
+            (0..50).map(|k| 0.1 * k as f64).collect(),
+            vec![0.0, 1e-9, 2e-9, 0.5, 0.50001, 0.9, 1.0],
+            (0..40).map(|k| 1.3f64.powi(k) - 1.0).collect(),
+            vec![-2.0, 3.0],
+        ];
+        grids.push((0..1000).map(|k| (k as f64).powi(3)).collect());
+        for t in &grids {
+            let (t0, t1) = (t[0], t[t.len() - 1]);
+            let mut qs: Vec<f64> = t.clone();
+            qs.extend((0..=997).map(|j| t0 + (t1 - t0) * j as f64 / 997.0));
+            qs.extend(t.windows(2).map(|w| 0.5 * (w[0] + w[1])));
+            for &tt in &qs {
+                let expect = t.partition_point(|&x| x <= tt) - 1;
+                assert_eq!(last_at_or_before(t, tt), expect, "tt = {tt:e}");
+            }
+        }
     }
 }

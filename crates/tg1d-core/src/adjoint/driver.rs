@@ -259,6 +259,7 @@ impl GradientRun {
         let mesh = &self.problem.vessel.mesh;
         let mut g = InputVector::zeros_for(&self.problem);
         let st = &self.setup;
+        acc.consts.sum_nodes();
         let b1_consts = super::kernel::constants_pullback(
             &st.nc,
             &acc.consts,

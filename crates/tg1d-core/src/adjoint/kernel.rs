@@ -4,10 +4,19 @@
 //! [`constants_pullback`] maps them onto `A0, beta0, A0', beta0', beta1` once per sweep.
 
 use crate::forward::NodeConsts;
+use crate::simd::Real;
 
-/// Adjoints of one node's kernel outputs `(f2, b2, h21, h22, bu21, bu22)`: the same shape as
-/// the outputs themselves.
-pub(crate) type KernelBar = crate::wall_law::Kernel;
+/// Adjoints of one node's kernel outputs `(f2, b2, h21, h22, bu21, bu22)` (of four nodes
+/// with `T = F64x4`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KernelBar<T = f64> {
+    pub f2: T,
+    pub b2: T,
+    pub h21: T,
+    pub h22: T,
+    pub bu21: T,
+    pub bu22: T,
+}
 
 /// Accumulated adjoints of the per-node constants (and of the scalars used directly).
 #[derive(Clone, Debug)]
@@ -18,6 +27,12 @@ pub(crate) struct ConstBar {
     pub cb: Vec<f64>,
     pub e1: Vec<f64>,
     pub inv_a0: Vec<f64>,
+    /// per-node parts of the scalars' adjoints (alpha, Kr, the direct beta1 part), summed
+    /// once per sweep by [`ConstBar::sum_nodes`] so that the per-step pass has no reduction
+    /// and vectorizes
+    pub node_alpha: Vec<f64>,
+    pub node_kr: Vec<f64>,
+    pub node_beta1: Vec<f64>,
     /// direct part of d/dbeta1 through `p = r^beta1`
     pub beta1: f64,
     pub alpha: f64,
@@ -33,7 +48,10 @@ impl ConstBar {
             ca: z.clone(),
             cb: z.clone(),
             e1: z.clone(),
-            inv_a0: z,
+            inv_a0: z.clone(),
+            node_alpha: z.clone(),
+            node_kr: z.clone(),
+            node_beta1: z,
             beta1: 0.0,
             alpha: 0.0,
             kr: 0.0,
@@ -41,30 +59,46 @@ impl ConstBar {
     }
 }
 
-/// The per-node constants of one node (a copy of `NodeConsts` at index i).
+impl ConstBar {
+    /// Add the per-node parts of the scalars' adjoints to `alpha`, `kr`, `beta1` (in node
+    /// order) and clear them.
+    pub fn sum_nodes(&mut self) {
+        for (s, v) in [
+            (&mut self.alpha, &mut self.node_alpha),
+            (&mut self.kr, &mut self.node_kr),
+            (&mut self.beta1, &mut self.node_beta1),
+        ] {
+            *s += v.iter().sum::<f64>();
+            v.iter_mut().for_each(|x| *x = 0.0);
+        }
+    }
+}
+
+/// The per-node constants of one node (a copy of `NodeConsts` at index i), or of four.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct NodeConst {
-    pub a0: f64,
-    pub inv_a0: f64,
-    pub k: f64,
-    pub g: f64,
-    pub ca: f64,
-    pub cb: f64,
-    pub e1: f64,
+pub(crate) struct NodeConst<T = f64> {
+    pub a0: T,
+    pub inv_a0: T,
+    pub k: T,
+    pub g: T,
+    pub ca: T,
+    pub cb: T,
+    pub e1: T,
 }
 
 /// Adjoints of one node's constants, and of the scalars, from one step.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct NodeConstBar {
-    pub inv_a0: f64,
-    pub k: f64,
-    pub g: f64,
-    pub ca: f64,
-    pub cb: f64,
-    pub e1: f64,
-    pub alpha: f64,
-    pub kr: f64,
-    pub beta1: f64,
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct NodeConstBar<T = f64> {
+    pub inv_a0: T,
+    pub k: T,
+    pub g: T,
+    pub ca: T,
+    pub cb: T,
+    pub e1: T,
+    pub alpha: T,
+    pub kr: T,
+    /// zero unless asked for
+    pub beta1: T,
 }
 
 /// VJP of the fast kernel at one node for state `(a, q)` (with `ia = 1/a` and `p = r^beta1` as
@@ -72,37 +106,40 @@ pub(crate) struct NodeConstBar {
 /// `with_beta1`: also the direct `beta1` part (needs a log).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn kernel_vjp(
-    c: &NodeConst,
-    a: f64,
-    q: f64,
-    ia: f64,
-    p: f64,
+pub(crate) fn kernel_vjp<T: Real>(
+    c: &NodeConst<T>,
+    a: T,
+    q: T,
+    ia: T,
+    p: T,
     alpha: f64,
     kr: f64,
     beta1: f64,
-    kb: &KernelBar,
+    kb: &KernelBar<T>,
     with_beta1: bool,
-) -> (f64, f64, NodeConstBar) {
+) -> (T, T, NodeConstBar<T>) {
+    let one = T::splat(1.0);
+    let two = T::splat(2.0);
+    let (al, kr) = (T::splat(alpha), T::splat(kr));
     let u = q * ia;
     let r = a * c.inv_a0;
-    let rp1 = r * p - 1.0;
-    let pm1 = p - 1.0;
+    let rp1 = r * p - one;
+    let pm1 = p - one;
     let e1 = c.e1;
     // outputs: f2 = al q u + K rp1; b2 = kr u + rp1 ca + a pm1 e1; h21 = G p - al u^2;
     // h22 = 2 al u; bu21 = -kr u ia + p cb + pm1 e1; bu22 = kr ia
-    let ubar = alpha * q * kb.f2 + kr * kb.b2 - 2.0 * alpha * u * kb.h21 + 2.0 * alpha * kb.h22
-        - kr * ia * kb.bu21;
+    let ubar =
+        al * q * kb.f2 + kr * kb.b2 - two * al * u * kb.h21 + two * al * kb.h22 - kr * ia * kb.bu21;
     let rp1bar = c.k * kb.f2 + c.ca * kb.b2;
     let pm1bar = a * e1 * kb.b2 + e1 * kb.bu21;
     let pbar = c.g * kb.h21 + c.cb * kb.bu21 + pm1bar + r * rp1bar;
     // p = r^beta1: dp/dr = beta1 p / r, and 1/r = A0/A (no division)
-    let rbar = p * rp1bar + pbar * beta1 * p * (c.a0 * ia);
+    let rbar = p * rp1bar + pbar * T::splat(beta1) * p * (c.a0 * ia);
     let iabar = -kr * u * kb.bu21 + kr * kb.bu22 + ubar * q;
-    let qbar = alpha * u * kb.f2 + ubar * ia;
+    let qbar = al * u * kb.f2 + ubar * ia;
     let abar = pm1 * e1 * kb.b2 + rbar * c.inv_a0 - ia * ia * iabar;
     let out = NodeConstBar {
-        alpha: q * u * kb.f2 - u * u * kb.h21 + 2.0 * u * kb.h22,
+        alpha: q * u * kb.f2 - u * u * kb.h21 + two * u * kb.h22,
         kr: u * kb.b2 - u * ia * kb.bu21 + ia * kb.bu22,
         k: rp1 * kb.f2,
         g: p * kb.h21,
@@ -110,7 +147,11 @@ pub(crate) fn kernel_vjp(
         cb: p * kb.bu21,
         e1: a * pm1 * kb.b2 + pm1 * kb.bu21,
         inv_a0: rbar * a,
-        beta1: if with_beta1 { pbar * p * r.ln() } else { 0.0 },
+        beta1: if with_beta1 {
+            pbar * p * r.ln()
+        } else {
+            T::splat(0.0)
+        },
     };
     (abar, qbar, out)
 }

@@ -6,6 +6,7 @@ use crate::forward::{
     boundary_system, element, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcData,
     BcKind, Element, Setup, Side, Workspace,
 };
+use crate::simd::{blocks, Real};
 use crate::wall_law::{self, characteristics_jac, NIN};
 use nalgebra::Vector2;
 
@@ -75,6 +76,7 @@ pub(crate) struct AdjWorkspace {
     pub fwd: Workspace,
     ga: Vec<f64>,
     gq: Vec<f64>,
+    eb: ElemBars,
 }
 
 impl AdjWorkspace {
@@ -84,6 +86,7 @@ impl AdjWorkspace {
             fwd: Workspace::new(n),
             ga: z.clone(),
             gq: z,
+            eb: ElemBars::new(n),
         }
     }
 }
@@ -232,17 +235,20 @@ pub(crate) fn reverse_step(
 
     kernel_pass_keep(s, &mut w.fwd, n, a, q)?;
     // 5'. interior solve: rbar = M_II^{-1} Ubar_I^{n+1}; Ubar_B^{n+1} -= M_IB^T rbar
-    w.ga.copy_from_slice(an_bar);
-    w.gq.copy_from_slice(qn_bar);
     w.ga[0] = 0.0;
     w.gq[0] = 0.0;
     w.ga[nn - 1] = 0.0;
     w.gq[nn - 1] = 0.0;
-    s.mass.solve2(&mut w.ga[1..nn - 1], &mut w.gq[1..nn - 1]);
-    an_bar[0] -= s.h[0] / 6.0 * w.ga[1];
-    qn_bar[0] -= s.h[0] / 6.0 * w.gq[1];
-    an_bar[nn - 1] -= s.h[nn - 2] / 6.0 * w.ga[nn - 2];
-    qn_bar[nn - 1] -= s.h[nn - 2] / 6.0 * w.gq[nn - 2];
+    s.mass.solve2_into(
+        &an_bar[1..nn - 1],
+        &qn_bar[1..nn - 1],
+        &mut w.ga[1..nn - 1],
+        &mut w.gq[1..nn - 1],
+    );
+    an_bar[0] -= s.h6[0] * w.ga[1];
+    qn_bar[0] -= s.h6[0] * w.gq[1];
+    an_bar[nn - 1] -= s.h6[nn - 2] * w.ga[nn - 2];
+    qn_bar[nn - 1] -= s.h6[nn - 2] * w.gq[nn - 2];
     // 4'. boundary systems
     reverse_boundary(
         s,
@@ -274,8 +280,151 @@ pub(crate) fn reverse_step(
     Ok(())
 }
 
+/// The element bars of the reversed assembly (pass 1 of 2). Element e writes at index
+/// `e + 1` of arrays of `N + 1` entries (entries 0 and N stay zero), so that node i finds the
+/// part of its left element (i is that element's right node) at `[i]` (`*_r`) and the part of
+/// its right element (i is its left node) at `[i + 1]` (`*_l`). The four mean-value bars are
+/// shared by both nodes of an element.
+///
+/// (One fused pass, the bars of four elements going to their nodes through a lane shift in
+/// registers, was measured 30 % slower: the 16 AVX2 registers spill.)
+#[derive(Clone, Debug)]
+pub(crate) struct ElemBars {
+    /// `da_l, dq_l, f2_l, b2_l, da_r, dq_r, f2_r, b2_r, h21, h22, bu21, bu22`
+    bars: [Vec<f64>; 12],
+}
+
+impl ElemBars {
+    fn new(n: usize) -> ElemBars {
+        ElemBars {
+            bars: std::array::from_fn(|_| vec![0.0; n + 1]),
+        }
+    }
+}
+
+/// The reversed element assembly, then the nodal kernel VJP: pass 1 over the elements,
+/// pass 2 over the nodes, four at a time each.
 #[inline(always)]
 fn assembly_and_kernel_vjp(
+    s: &Setup,
+    w: &mut AdjWorkspace,
+    a: &[f64],
+    q: &[f64],
+    abar: &mut [f64],
+    qbar: &mut [f64],
+    acc: &mut GradAcc,
+) {
+    element_bars(s, w, q);
+    if acc.with_beta1 {
+        node_pass::<true>(s, w, a, q, abar, qbar, acc);
+    } else {
+        node_pass::<false>(s, w, a, q, abar, qbar, acc);
+    }
+}
+
+/// What the element pass reads, every slice cut to its exact length once (element arrays
+/// `N - 1`, node arrays `N`), so that the compiler sees the block loads in bounds.
+struct ElemIn<'a> {
+    dt: f64,
+    h: &'a [f64],
+    ih: &'a [f64],
+    h3: &'a [f64],
+    h6: &'a [f64],
+    ga: &'a [f64],
+    gq: &'a [f64],
+    q: &'a [f64],
+    f2: &'a [f64],
+    b2: &'a [f64],
+    h21: &'a [f64],
+    h22: &'a [f64],
+    bu21: &'a [f64],
+    bu22: &'a [f64],
+}
+
+/// Pass 1: the adjoint of the element-by-element assembly of `forward::assemble_rhs`, from
+/// the solved adjoints `(ga, gq)` of the right-hand side.
+#[inline(never)]
+fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64]) {
+    let n = s.n;
+    let m = n - 1;
+    let k = &w.fwd;
+    let x = ElemIn {
+        dt: s.dt,
+        h: &s.h[..m],
+        ih: &s.ih[..m],
+        h3: &s.h3[..m],
+        h6: &s.h6[..m],
+        ga: &w.ga[..n],
+        gq: &w.gq[..n],
+        q: &q[..n],
+        f2: &k.f2[..n],
+        b2: &k.b2[..n],
+        h21: &k.h21[..n],
+        h22: &k.h22[..n],
+        bu21: &k.bu21[..n],
+        bu22: &k.bu22[..n],
+    };
+    let [o0, o1, o2, o3, o4, o5, o6, o7, o8, o9, o10, o11] = &mut w.eb.bars;
+    // element e is written at e + 1
+    let out: [&mut [f64]; 12] = [
+        &mut o0[1..=m],
+        &mut o1[1..=m],
+        &mut o2[1..=m],
+        &mut o3[1..=m],
+        &mut o4[1..=m],
+        &mut o5[1..=m],
+        &mut o6[1..=m],
+        &mut o7[1..=m],
+        &mut o8[1..=m],
+        &mut o9[1..=m],
+        &mut o10[1..=m],
+        &mut o11[1..=m],
+    ];
+    blocks!(m, |e, T| {
+        let b = element_bar::<T>(e, &x);
+        for j in 0..12 {
+            b[j].store(out[j], e);
+        }
+    });
+}
+
+/// What the node pass reads (slices of length N) ...
+struct NodeIn<'a> {
+    alpha: f64,
+    kr: f64,
+    beta1: f64,
+    a: &'a [f64],
+    q: &'a [f64],
+    ia: &'a [f64],
+    p: &'a [f64],
+    a0: &'a [f64],
+    inv_a0: &'a [f64],
+    k: &'a [f64],
+    g: &'a [f64],
+    ca: &'a [f64],
+    cb: &'a [f64],
+    e1: &'a [f64],
+}
+
+/// ... and what it adds to (slices of length N).
+struct NodeOut<'a> {
+    abar: &'a mut [f64],
+    qbar: &'a mut [f64],
+    inv_a0: &'a mut [f64],
+    k: &'a mut [f64],
+    g: &'a mut [f64],
+    ca: &'a mut [f64],
+    cb: &'a mut [f64],
+    e1: &'a mut [f64],
+    alpha: &'a mut [f64],
+    kr: &'a mut [f64],
+    beta1: &'a mut [f64],
+}
+
+/// Pass 2: at every node, the bars of its two elements summed (left element's part first),
+/// then the kernel VJP.
+#[inline(never)]
+fn node_pass<const B1: bool>(
     s: &Setup,
     w: &AdjWorkspace,
     a: &[f64],
@@ -284,142 +433,171 @@ fn assembly_and_kernel_vjp(
     qbar: &mut [f64],
     acc: &mut GradAcc,
 ) {
-    let nn = s.n;
-    let dt = s.dt;
+    let n = s.n;
     let k = &w.fwd;
-    let hdt2 = 0.5 * dt * dt;
-    let qdt2 = 0.25 * dt * dt;
-    let hdt = 0.5 * dt;
-    let (al, kr, b1) = (s.sc.alpha, s.sc.kr, s.sc.beta1);
-    let with_b1 = acc.with_beta1;
-    // every array sliced to the node count once, so that the loop runs without bounds checks
-    let (a, q, abar, qbar) = (&a[..nn], &q[..nn], &mut abar[..nn], &mut qbar[..nn]);
-    let (ga, gq) = (&w.ga[..nn], &w.gq[..nn]);
-    let (h21, h22, bu21, bu22, f2, b2) = (
-        &k.h21[..nn],
-        &k.h22[..nn],
-        &k.bu21[..nn],
-        &k.bu22[..nn],
-        &k.f2[..nn],
-        &k.b2[..nn],
-    );
-    let (kia, kp) = (&k.ia[..nn], &k.p[..nn]);
-    let (hs, ihs) = (&s.h[..nn - 1], &s.ih[..nn - 1]);
     let c = &s.nc;
-    let a0s = &s.a0[..nn];
-    let (c_inv_a0, c_k, c_g, c_ca, c_cb, c_e1) = (
-        &c.inv_a0[..nn],
-        &c.k[..nn],
-        &c.g[..nn],
-        &c.ca[..nn],
-        &c.cb[..nn],
-        &c.e1[..nn],
-    );
-    let cbar = &mut acc.consts;
-    let (o_inv_a0, o_k, o_g, o_ca, o_cb, o_e1) = (
-        &mut cbar.inv_a0[..nn],
-        &mut cbar.k[..nn],
-        &mut cbar.g[..nn],
-        &mut cbar.ca[..nn],
-        &mut cbar.cb[..nn],
-        &mut cbar.e1[..nn],
-    );
-    let (mut s_alpha, mut s_kr, mut s_b1) = (0.0, 0.0, 0.0);
-    // the nodal kernel VJP of node i with kernel bars kb and direct bars (da, dq)
-    macro_rules! node {
-        ($i:expr, $kb:expr, $da:expr, $dq:expr) => {{
-            let i = $i;
-            let nc = NodeConst {
-                a0: a0s[i],
-                inv_a0: c_inv_a0[i],
-                k: c_k[i],
-                g: c_g[i],
-                ca: c_ca[i],
-                cb: c_cb[i],
-                e1: c_e1[i],
-            };
-            let (ab, qb, o) = kernel_vjp(&nc, a[i], q[i], kia[i], kp[i], al, kr, b1, $kb, with_b1);
-            abar[i] += $da + ab;
-            qbar[i] += $dq + qb;
-            o_inv_a0[i] += o.inv_a0;
-            o_k[i] += o.k;
-            o_g[i] += o.g;
-            o_ca[i] += o.ca;
-            o_cb[i] += o.cb;
-            o_e1[i] += o.e1;
-            s_alpha += o.alpha;
-            s_kr += o.kr;
-            s_b1 += o.beta1;
-        }};
-    }
-    // contributions to node e carried over from element e-1: (abar, qbar, kernel bars)
-    let mut pend = (0.0, 0.0, KernelBar::default());
-    for e in 0..nn {
-        if e == nn - 1 {
-            // the last node has only its left element
-            node!(e, &pend.2, pend.0, pend.1);
-            break;
-        }
-        let (ia, ib) = (e, e + 1);
-        let (gaa, gab, gqa, gqb) = (ga[ia], ga[ib], gq[ia], gq[ib]);
-        let Element {
-            h,
-            ih,
-            he21,
-            he22,
-            be21,
-            be22,
-            dq,
-            df2,
-            v1,
-            v2,
-            zfac,
-        } = element(e, hs[e], ihs[e], dt, q, f2, b2, h21, h22, bu21, bu22);
-        let (h3, h6) = (h / 3.0, h / 6.0);
-        let w1_bar = gaa - gab;
-        let w2_bar = gqa - gqb;
-        let x2_bar = gqa + gqb;
-        let za2_bar = h3 * gqa + h6 * gqb;
-        let zb2_bar = h6 * gqa + h3 * gqb;
-        // z_n = q_n + zfac b2_n; x2 = qdt2 (be21 dq + be22 df2); w2 = hdt2 (he21 v1 + he22 v2); w1 = hdt2 v2
-        let be22_bar = hdt2 * (za2_bar * b2[ia] + zb2_bar * b2[ib]) + qdt2 * df2 * x2_bar;
-        let be21_bar = qdt2 * dq * x2_bar;
-        let he21_bar = hdt2 * v1 * w2_bar;
-        let he22_bar = hdt2 * v2 * w2_bar;
-        let v1_bar = hdt2 * he21 * w2_bar;
-        let v2_bar = hdt2 * he22 * w2_bar + hdt2 * w1_bar;
-        let dq_bar = qdt2 * be21 * x2_bar + v1_bar * ih;
-        let df2_bar = qdt2 * be22 * x2_bar + v2_bar * ih;
-        // node ia: complete with the carried part of element e-1
+    let x = NodeIn {
+        alpha: s.sc.alpha,
+        kr: s.sc.kr,
+        beta1: s.sc.beta1,
+        a: &a[..n],
+        q: &q[..n],
+        ia: &k.ia[..n],
+        p: &k.p[..n],
+        a0: &s.a0[..n],
+        inv_a0: &c.inv_a0[..n],
+        k: &c.k[..n],
+        g: &c.g[..n],
+        ca: &c.ca[..n],
+        cb: &c.cb[..n],
+        e1: &c.e1[..n],
+    };
+    let cb = &mut acc.consts;
+    let mut o = NodeOut {
+        abar: &mut abar[..n],
+        qbar: &mut qbar[..n],
+        inv_a0: &mut cb.inv_a0[..n],
+        k: &mut cb.k[..n],
+        g: &mut cb.g[..n],
+        ca: &mut cb.ca[..n],
+        cb: &mut cb.cb[..n],
+        e1: &mut cb.e1[..n],
+        alpha: &mut cb.node_alpha[..n],
+        kr: &mut cb.node_kr[..n],
+        beta1: &mut cb.node_beta1[..n],
+    };
+    // node i: the `_r` part of element i-1 at [i], the `_l` part of element i at [i + 1]
+    let eb: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][..=n]);
+    blocks!(n, |i, T| {
+        let two = |r: usize, l: usize| T::load(eb[r], i) + T::load(eb[l], i + 1);
         let kb = KernelBar {
-            f2: pend.2.f2 + hdt * gqb - df2_bar,
-            b2: pend.2.b2 + zfac * za2_bar + 0.5 * v2_bar,
-            h21: pend.2.h21 + 0.5 * he21_bar,
-            h22: pend.2.h22 + 0.5 * he22_bar,
-            bu21: pend.2.bu21 + 0.5 * be21_bar,
-            bu22: pend.2.bu22 + 0.5 * be22_bar,
+            f2: two(6, 2),
+            b2: two(7, 3),
+            h21: two(8, 8),
+            h22: two(9, 9),
+            bu21: two(10, 10),
+            bu22: two(11, 11),
         };
-        node!(
-            ia,
-            &kb,
-            pend.0 + h3 * gaa + h6 * gab,
-            pend.1 + hdt * gab + za2_bar - dq_bar
-        );
-        // node ib: this element's part, completed by element e+1
-        pend = (
-            h6 * gaa + h3 * gab,
-            -hdt * gaa + zb2_bar + dq_bar,
-            KernelBar {
-                f2: -hdt * gqa + df2_bar,
-                b2: zfac * zb2_bar + 0.5 * v2_bar,
-                h21: 0.5 * he21_bar,
-                h22: 0.5 * he22_bar,
-                bu21: 0.5 * be21_bar,
-                bu22: 0.5 * be22_bar,
-            },
-        );
+        let (da, dq) = (two(4, 0), two(5, 1));
+        node_vjp::<T, B1>(i, &kb, da, dq, &x, &mut o);
+    });
+}
+
+/// The 12 bars one element passes to its nodes, in the order
+/// `da_l, dq_l, f2_l, b2_l, da_r, dq_r, f2_r, b2_r, h21, h22, bu21, bu22` (`_l`: to its left
+/// node, `_r`: to its right node; the last four, halves of the bars of the element means, go
+/// to both); of elements `e..e+4` with `T = F64x4`.
+#[inline(always)]
+fn element_bar<T: Real>(e: usize, x: &ElemIn) -> [T; 12] {
+    let dt = x.dt;
+    let sp = T::splat;
+    let ld = T::load;
+    let (hdt2, qdt2, hdt, half) = (sp(0.5 * dt * dt), sp(0.25 * dt * dt), sp(0.5 * dt), sp(0.5));
+    let (ia, ib) = (e, e + 1);
+    let (gaa, gab, gqa, gqb) = (ld(x.ga, ia), ld(x.ga, ib), ld(x.gq, ia), ld(x.gq, ib));
+    let Element {
+        ih,
+        he21,
+        he22,
+        be21,
+        be22,
+        dq,
+        df2,
+        v1,
+        v2,
+        zfac,
+        ..
+    } = element(
+        e,
+        ld(x.h, e),
+        ld(x.ih, e),
+        dt,
+        x.q,
+        x.f2,
+        x.b2,
+        x.h21,
+        x.h22,
+        x.bu21,
+        x.bu22,
+    );
+    let (h3, h6) = (ld(x.h3, e), ld(x.h6, e));
+    let w1_bar = gaa - gab;
+    let w2_bar = gqa - gqb;
+    let x2_bar = gqa + gqb;
+    let za2_bar = h3 * gqa + h6 * gqb;
+    let zb2_bar = h6 * gqa + h3 * gqb;
+    // z_n = q_n + zfac b2_n; x2 = qdt2 (be21 dq + be22 df2); w2 = hdt2 (he21 v1 + he22 v2); w1 = hdt2 v2
+    let be22_bar = hdt2 * (za2_bar * ld(x.b2, ia) + zb2_bar * ld(x.b2, ib)) + qdt2 * df2 * x2_bar;
+    let be21_bar = qdt2 * dq * x2_bar;
+    let he21_bar = hdt2 * v1 * w2_bar;
+    let he22_bar = hdt2 * v2 * w2_bar;
+    let v1_bar = hdt2 * he21 * w2_bar;
+    let v2_bar = hdt2 * he22 * w2_bar + hdt2 * w1_bar;
+    let dq_bar = qdt2 * be21 * x2_bar + v1_bar * ih;
+    let df2_bar = qdt2 * be22 * x2_bar + v2_bar * ih;
+    [
+        // the left node ia
+        h3 * gaa + h6 * gab,
+        hdt * gab + za2_bar - dq_bar,
+        hdt * gqb - df2_bar,
+        zfac * za2_bar + half * v2_bar,
+        // the right node ib
+        h6 * gaa + h3 * gab,
+        -hdt * gaa + zb2_bar + dq_bar,
+        -hdt * gqa + df2_bar,
+        zfac * zb2_bar + half * v2_bar,
+        // both nodes: the element means
+        half * he21_bar,
+        half * he22_bar,
+        half * be21_bar,
+        half * be22_bar,
+    ]
+}
+
+/// The kernel VJP of nodes `i..i+LANES` with kernel bars `kb` and direct bars `(da, dq)`,
+/// accumulated into the state adjoints and the per-node adjoints of the constants.
+#[inline(always)]
+fn node_vjp<T: Real, const B1: bool>(
+    i: usize,
+    kb: &KernelBar<T>,
+    da: T,
+    dq: T,
+    x: &NodeIn,
+    o: &mut NodeOut,
+) {
+    let ld = T::load;
+    let nc = NodeConst {
+        a0: ld(x.a0, i),
+        inv_a0: ld(x.inv_a0, i),
+        k: ld(x.k, i),
+        g: ld(x.g, i),
+        ca: ld(x.ca, i),
+        cb: ld(x.cb, i),
+        e1: ld(x.e1, i),
+    };
+    let (ab, qb, c) = kernel_vjp(
+        &nc,
+        ld(x.a, i),
+        ld(x.q, i),
+        ld(x.ia, i),
+        ld(x.p, i),
+        x.alpha,
+        x.kr,
+        x.beta1,
+        kb,
+        B1,
+    );
+    (da + ab).add_to(o.abar, i);
+    (dq + qb).add_to(o.qbar, i);
+    c.inv_a0.add_to(o.inv_a0, i);
+    c.k.add_to(o.k, i);
+    c.g.add_to(o.g, i);
+    c.ca.add_to(o.ca, i);
+    c.cb.add_to(o.cb, i);
+    c.e1.add_to(o.e1, i);
+    c.alpha.add_to(o.alpha, i);
+    c.kr.add_to(o.kr, i);
+    if B1 {
+        c.beta1.add_to(o.beta1, i);
     }
-    acc.consts.alpha += s_alpha;
-    acc.consts.kr += s_kr;
-    acc.consts.beta1 += s_b1;
 }

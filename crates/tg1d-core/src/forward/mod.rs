@@ -6,6 +6,7 @@ pub mod tridiag;
 
 use crate::error::{Result, Tg1dError};
 use crate::model::{Condition, Problem};
+use crate::simd::{blocks, Real};
 use crate::wall_law::{self, characteristics, kernel, Characteristics, NodeInput, Scalars};
 use nalgebra::{Matrix2, Vector2};
 pub use tridiag::MassFactor;
@@ -125,6 +126,9 @@ pub struct Setup {
     pub(crate) h: Vec<f64>,
     /// `1 / h`
     pub(crate) ih: Vec<f64>,
+    /// `h / 3` and `h / 6` (the mass matrix entries of an element)
+    pub(crate) h3: Vec<f64>,
+    pub(crate) h6: Vec<f64>,
     pub(crate) a0: Vec<f64>,
     pub(crate) b0: Vec<f64>,
     pub(crate) da0: Vec<f64>,
@@ -246,6 +250,8 @@ impl Setup {
             z: mesh.z().to_vec(),
             mass: MassFactor::new(&h),
             ih: h.iter().map(|h| 1.0 / h).collect(),
+            h3: h.iter().map(|h| h / 3.0).collect(),
+            h6: h.iter().map(|h| h / 6.0).collect(),
             h,
             a0: v.a0.clone(),
             b0: v.beta0.clone(),
@@ -739,29 +745,31 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
 
 /// The element quantities of the assembly of SPEC §3 (forward, tangent and adjoint share them):
 /// the element means of H and B_U, the differences of Q and F2, `v = B_s/2 + dF/h` and
-/// `zfac = -dt + dt^2/2 BU_e22` (so that `Z_n = (A_n, Q_n + zfac B2_n)`).
+/// `zfac = -dt + dt^2/2 BU_e22` (so that `Z_n = (A_n, Q_n + zfac B2_n)`). `T` is `f64` (one
+/// element) or [`F64x4`] (four consecutive elements).
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Element {
-    pub h: f64,
-    pub ih: f64,
-    pub he21: f64,
-    pub he22: f64,
-    pub be21: f64,
-    pub be22: f64,
-    pub dq: f64,
-    pub df2: f64,
-    pub v1: f64,
-    pub v2: f64,
-    pub zfac: f64,
+pub(crate) struct Element<T> {
+    pub h: T,
+    pub ih: T,
+    pub he21: T,
+    pub he22: T,
+    pub be21: T,
+    pub be22: T,
+    pub dq: T,
+    pub df2: T,
+    pub v1: T,
+    pub v2: T,
+    pub zfac: T,
 }
 
-/// [`Element`] of element e (nodes e, e+1) from the kernel values `k` and the fluxes `q`.
+/// [`Element`] of element e (nodes e, e+1) from the kernel values and the fluxes `q`; with
+/// `T = F64x4`, of elements `e..e+4`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn element(
+pub(crate) fn element<T: Real>(
     e: usize,
-    h: f64,
-    ih: f64,
+    h: T,
+    ih: T,
     dt: f64,
     q: &[f64],
     f2: &[f64],
@@ -770,14 +778,16 @@ pub(crate) fn element(
     h22: &[f64],
     bu21: &[f64],
     bu22: &[f64],
-) -> Element {
+) -> Element<T> {
     let (ia, ib) = (e, e + 1);
-    let he21 = 0.5 * (h21[ia] + h21[ib]);
-    let he22 = 0.5 * (h22[ia] + h22[ib]);
-    let be21 = 0.5 * (bu21[ia] + bu21[ib]);
-    let be22 = 0.5 * (bu22[ia] + bu22[ib]);
-    let dq = q[ib] - q[ia];
-    let df2 = f2[ib] - f2[ia];
+    let half = T::splat(0.5);
+    let ld = T::load;
+    let he21 = half * (ld(h21, ia) + ld(h21, ib));
+    let he22 = half * (ld(h22, ia) + ld(h22, ib));
+    let be21 = half * (ld(bu21, ia) + ld(bu21, ib));
+    let be22 = half * (ld(bu22, ia) + ld(bu22, ib));
+    let dq = ld(q, ib) - ld(q, ia);
+    let df2 = ld(f2, ib) - ld(f2, ia);
     Element {
         h,
         ih,
@@ -788,8 +798,8 @@ pub(crate) fn element(
         dq,
         df2,
         v1: dq * ih,
-        v2: 0.5 * (b2[ia] + b2[ib]) + df2 * ih,
-        zfac: -dt + 0.5 * dt * dt * be22,
+        v2: half * (ld(b2, ia) + ld(b2, ib)) + df2 * ih,
+        zfac: T::splat(-dt) + T::splat(0.5 * dt * dt) * be22,
     }
 }
 
@@ -799,13 +809,15 @@ pub(crate) fn element(
 /// for element (a, b) of size h, with `W = dt^2/2 H_e (B_s/2 + dF/h)`, `X = dt^2/4 BU_e dF`,
 /// `Z_n = U_n - dt B_n + dt^2/2 BU_e B_n`:
 /// row a gets `-dt/2 F_b + W + X + h/3 Z_a + h/6 Z_b`, row b gets `dt/2 F_a - W + X + h/6 Z_a + h/3 Z_b`.
+///
+/// Four elements at a time: row i is the part of element i-1 (its right node) plus the part of
+/// element i (its left node); the right-node parts of a block move up one lane, the last one
+/// carried to the next block.
 #[inline]
 pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) {
     let n = s.n;
+    let m = n - 1;
     let dt = s.dt;
-    let hdt2 = 0.5 * dt * dt;
-    let qdt2 = 0.25 * dt * dt;
-    let hdt = 0.5 * dt;
     // every array sliced to the node count once: no bounds checks in the loop
     let (a, q) = (&a[..n], &q[..n]);
     let (h21, h22, bu21, bu22, f2, b2) = (
@@ -817,36 +829,82 @@ pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) 
         &ws.b2[..n],
     );
     let (ra, rq) = (&mut ws.ra[..n], &mut ws.rq[..n]);
-    let (hs, ihs) = (&s.h[..n - 1], &s.ih[..n - 1]);
-    ra[0] = 0.0;
-    rq[0] = 0.0;
-    for e in 0..n - 1 {
-        let (ia, ib) = (e, e + 1);
-        let Element {
-            h,
-            he21,
-            he22,
-            be21,
-            be22,
-            dq,
-            df2,
-            v1,
-            v2,
-            zfac,
-            ..
-        } = element(e, hs[e], ihs[e], dt, q, f2, b2, h21, h22, bu21, bu22);
-        let w1 = hdt2 * v2;
-        let w2 = hdt2 * (he21 * v1 + he22 * v2);
-        let x2 = qdt2 * (be21 * dq + be22 * df2);
-        let za2 = q[ia] + zfac * b2[ia];
-        let zb2 = q[ib] + zfac * b2[ib];
-        let (h3, h6) = (h / 3.0, h / 6.0);
-        ra[ia] += -hdt * q[ib] + w1 + h3 * a[ia] + h6 * a[ib];
-        rq[ia] += -hdt * f2[ib] + w2 + x2 + h3 * za2 + h6 * zb2;
-        // row ib is first touched here
-        ra[ib] = hdt * q[ia] - w1 + h6 * a[ia] + h3 * a[ib];
-        rq[ib] = hdt * f2[ia] - w2 + x2 + h6 * za2 + h3 * zb2;
-    }
+    let (hs, ihs, h3s, h6s) = (&s.h[..m], &s.ih[..m], &s.h3[..m], &s.h6[..m]);
+    // the right-node parts of the previous element
+    let (mut ca, mut cq) = (0.0, 0.0);
+    blocks!(m, |e, T| {
+        let [la, lq, rqa, rqq] =
+            element_rows::<T>(e, hs, ihs, h3s, h6s, dt, a, q, f2, b2, h21, h22, bu21, bu22);
+        (rqa.shift_in(ca) + la).store(ra, e);
+        (rqq.shift_in(cq) + lq).store(rq, e);
+        ca = rqa.last();
+        cq = rqq.last();
+    });
+    ra[m] = ca;
+    rq[m] = cq;
+}
+
+/// The parts of the right-hand side of element e: `[row a (A, Q), row b (A, Q)]`
+/// (see [`assemble_rhs`]); of elements `e..e+4` with `T = F64x4`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn element_rows<T: Real>(
+    e: usize,
+    hs: &[f64],
+    ihs: &[f64],
+    h3s: &[f64],
+    h6s: &[f64],
+    dt: f64,
+    a: &[f64],
+    q: &[f64],
+    f2: &[f64],
+    b2: &[f64],
+    h21: &[f64],
+    h22: &[f64],
+    bu21: &[f64],
+    bu22: &[f64],
+) -> [T; 4] {
+    let sp = T::splat;
+    let (hdt2, qdt2, hdt) = (sp(0.5 * dt * dt), sp(0.25 * dt * dt), sp(0.5 * dt));
+    let (ia, ib) = (e, e + 1);
+    let Element {
+        he21,
+        he22,
+        be21,
+        be22,
+        dq,
+        df2,
+        v1,
+        v2,
+        zfac,
+        ..
+    } = element(
+        e,
+        T::load(hs, e),
+        T::load(ihs, e),
+        dt,
+        q,
+        f2,
+        b2,
+        h21,
+        h22,
+        bu21,
+        bu22,
+    );
+    let ld = T::load;
+    let (qa, qb, aa, ab) = (ld(q, ia), ld(q, ib), ld(a, ia), ld(a, ib));
+    let w1 = hdt2 * v2;
+    let w2 = hdt2 * (he21 * v1 + he22 * v2);
+    let x2 = qdt2 * (be21 * dq + be22 * df2);
+    let za2 = qa + zfac * ld(b2, ia);
+    let zb2 = qb + zfac * ld(b2, ib);
+    let (h3, h6) = (ld(h3s, e), ld(h6s, e));
+    [
+        -hdt * qb + w1 + h3 * aa + h6 * ab,
+        -hdt * ld(f2, ib) + w2 + x2 + h3 * za2 + h6 * zb2,
+        hdt * qa - w1 + h6 * aa + h3 * ab,
+        hdt * ld(f2, ia) - w2 + x2 + h6 * za2 + h3 * zb2,
+    ]
 }
 
 /// One step `U^n -> U^{n+1}` (SPEC §3–4). `a`, `q` hold `U^n`; the result goes to `an`, `qn`.
@@ -867,13 +925,16 @@ pub fn step(
     assemble_rhs(s, ws, a, q);
     let nn = s.n;
     // boundary values to the right-hand side: M_IB U_B
-    ws.ra[1] -= s.h[0] / 6.0 * ul[0];
-    ws.rq[1] -= s.h[0] / 6.0 * ul[1];
-    ws.ra[nn - 2] -= s.h[nn - 2] / 6.0 * ur[0];
-    ws.rq[nn - 2] -= s.h[nn - 2] / 6.0 * ur[1];
-    s.mass.solve2(&mut ws.ra[1..nn - 1], &mut ws.rq[1..nn - 1]);
-    an[1..nn - 1].copy_from_slice(&ws.ra[1..nn - 1]);
-    qn[1..nn - 1].copy_from_slice(&ws.rq[1..nn - 1]);
+    ws.ra[1] -= s.h6[0] * ul[0];
+    ws.rq[1] -= s.h6[0] * ul[1];
+    ws.ra[nn - 2] -= s.h6[nn - 2] * ur[0];
+    ws.rq[nn - 2] -= s.h6[nn - 2] * ur[1];
+    s.mass.solve2_into(
+        &ws.ra[1..nn - 1],
+        &ws.rq[1..nn - 1],
+        &mut an[1..nn - 1],
+        &mut qn[1..nn - 1],
+    );
     an[0] = ul[0];
     qn[0] = ul[1];
     an[nn - 1] = ur[0];

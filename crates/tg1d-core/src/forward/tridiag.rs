@@ -1,14 +1,37 @@
-//! The interior block of the P1 mass matrix, factored once (symmetric tridiagonal, Thomas).
+//! The interior block of the P1 mass matrix, factored once (symmetric tridiagonal, Thomas),
+//! and solved with the two recurrences of the Thomas algorithm unrolled four steps deep.
+//!
+//! The Thomas sweeps `y_j = d_j r_j + a_j y_{j-1}` and `x_j = y_j + b_j x_{j+1}` are one
+//! dependent chain each: one fused multiply-add per unknown on the critical path, so the
+//! solve runs at the latency of that instruction and leaves the vector units idle (it was 30 %
+//! of a forward step). Substituting the recurrence into itself three times,
+//!
+//! `y_j = w0_j r_j + w1_j r_{j-1} + w2_j r_{j-2} + w3_j r_{j-3} + c4_j y_{j-4}`,
+//!
+//! with `w0 = d_j`, `w1 = a_j d_{j-1}`, `w2 = a_j a_{j-1} d_{j-2}`, `w3 = a_j a_{j-1} a_{j-2} d_{j-3}`,
+//! `c4 = a_j a_{j-1} a_{j-2} a_{j-3}` (and the same for the back substitution): the four-term
+//! sums do not depend on each other (they vectorize), and the remaining chain links unknowns
+//! four apart, so four consecutive unknowns advance together in one vector register. The
+//! products of the `|a_j| < 1/2`, `|b_j| < 1/2` (M is strictly diagonally dominant) only shrink:
+//! the unrolled solve is as accurate as the plain one (tested below against it and against the
+//! residual).
+
+use crate::simd::{blocks, F64x4, Real};
 
 /// Factored `M_II` for interior nodes `1..N-1`.
 #[derive(Clone, Debug)]
 pub struct MassFactor {
-    /// `c'_j` of the Thomas algorithm
-    cp: Vec<f64>,
-    /// `1 / den_j`
-    inv_den: Vec<f64>,
-    /// `m_j = e_{j-1} / den_j` (so that the forward sweep is one fma per unknown)
-    m: Vec<f64>,
+    /// forward sweep: `w0..w3` and `c4` (see the module documentation)
+    w0: Vec<f64>,
+    w1: Vec<f64>,
+    w2: Vec<f64>,
+    w3: Vec<f64>,
+    c4: Vec<f64>,
+    /// back substitution: `x_j = t_j + e4_j x_{j+4}`, `t_j = y_j + v1_j y_{j+1} + v2_j y_{j+2} + v3_j y_{j+3}`
+    v1: Vec<f64>,
+    v2: Vec<f64>,
+    v3: Vec<f64>,
+    e4: Vec<f64>,
 }
 
 impl MassFactor {
@@ -17,8 +40,11 @@ impl MassFactor {
         let m = h.len() - 1;
         let diag: Vec<f64> = (0..m).map(|j| (h[j] + h[j + 1]) / 3.0).collect();
         let off: Vec<f64> = (0..m.saturating_sub(1)).map(|j| h[j + 1] / 6.0).collect();
+        // Thomas: den_j = diag_j - off_{j-1} cp_{j-1}, cp_j = off_j / den_j,
+        // y_j = (r_j - off_{j-1} y_{j-1}) / den_j, x_j = y_j - cp_j x_{j+1}
         let mut cp = vec![0.0; m];
-        let mut inv_den = vec![0.0; m];
+        let mut d = vec![0.0; m];
+        let mut a = vec![0.0; m];
         let mut prev_cp = 0.0;
         for j in 0..m {
             let den = if j == 0 {
@@ -26,40 +52,219 @@ impl MassFactor {
             } else {
                 diag[j] - off[j - 1] * prev_cp
             };
-            inv_den[j] = 1.0 / den;
+            d[j] = 1.0 / den;
+            if j > 0 {
+                a[j] = -off[j - 1] * d[j];
+            }
             if j + 1 < m {
-                cp[j] = off[j] * inv_den[j];
+                cp[j] = off[j] * d[j];
             }
             prev_cp = cp[j];
         }
-        let m = (0..m)
-            .map(|j| if j == 0 { 0.0 } else { off[j - 1] * inv_den[j] })
-            .collect();
-        MassFactor { cp, inv_den, m }
+        let b: Vec<f64> = cp.iter().map(|c| -c).collect();
+        // a_j for j < 0 and b_j for j >= m are zero
+        let at = |j: isize| if j < 0 { 0.0 } else { a[j as usize] };
+        let dt = |j: isize| if j < 0 { 0.0 } else { d[j as usize] };
+        let bt = |j: usize| if j < m { b[j] } else { 0.0 };
+        let mut f = MassFactor {
+            w0: d.clone(),
+            w1: vec![0.0; m],
+            w2: vec![0.0; m],
+            w3: vec![0.0; m],
+            c4: vec![0.0; m],
+            v1: vec![0.0; m],
+            v2: vec![0.0; m],
+            v3: vec![0.0; m],
+            e4: vec![0.0; m],
+        };
+        for j in 0..m {
+            let i = j as isize;
+            let p1 = at(i);
+            let p2 = p1 * at(i - 1);
+            let p3 = p2 * at(i - 2);
+            f.w1[j] = p1 * dt(i - 1);
+            f.w2[j] = p2 * dt(i - 2);
+            f.w3[j] = p3 * dt(i - 3);
+            f.c4[j] = p3 * at(i - 3);
+            let q1 = bt(j);
+            let q2 = q1 * bt(j + 1);
+            let q3 = q2 * bt(j + 2);
+            f.v1[j] = q1;
+            f.v2[j] = q2;
+            f.v3[j] = q3;
+            f.e4[j] = q3 * bt(j + 3);
+        }
+        f
     }
 
-    /// Solve for two right-hand sides at once (same matrix), in place. The forward sweep is
-    /// `y_j = r_j / den_j - m_j y_{j-1}`: one fused multiply-add on the dependency chain.
+    /// Number of unknowns.
+    fn len(&self) -> usize {
+        self.w0.len()
+    }
+
+    /// The four-term sum of the forward sweep at unknown j (j >= 3) from `r`.
+    #[inline(always)]
+    fn fwd_sum<T: Real>(w: &[&[f64]; 4], r: &[f64], j: usize) -> T {
+        let ld = T::load;
+        ld(w[3], j).mul_add(
+            ld(r, j - 3),
+            ld(w[2], j).mul_add(
+                ld(r, j - 2),
+                ld(w[1], j).mul_add(ld(r, j - 1), ld(w[0], j) * ld(r, j)),
+            ),
+        )
+    }
+
+    /// The same sum for j < 3 (the terms that reach below unknown 0 dropped).
+    #[inline(always)]
+    fn fwd_sum_head(&self, r: &[f64], j: usize) -> f64 {
+        let mut s = self.w0[j] * r[j];
+        if j >= 1 {
+            s = self.w1[j].mul_add(r[j - 1], s);
+        }
+        if j >= 2 {
+            s = self.w2[j].mul_add(r[j - 2], s);
+        }
+        s
+    }
+
+    /// The four-term sum of the back substitution at unknown j (j + 3 < m) from `y`.
+    #[inline(always)]
+    fn bwd_sum<T: Real>(v: &[&[f64]; 3], y: &[f64], j: usize) -> T {
+        let ld = T::load;
+        ld(v[2], j).mul_add(
+            ld(y, j + 3),
+            ld(v[1], j).mul_add(ld(y, j + 2), ld(v[0], j).mul_add(ld(y, j + 1), ld(y, j))),
+        )
+    }
+
+    /// The coefficient slices, cut to the number of unknowns.
+    #[inline(always)]
+    fn coeffs(&self) -> ([&[f64]; 4], [&[f64]; 3]) {
+        let m = self.len();
+        (
+            [&self.w0[..m], &self.w1[..m], &self.w2[..m], &self.w3[..m]],
+            [&self.v1[..m], &self.v2[..m], &self.v3[..m]],
+        )
+    }
+
+    /// The same sum for the top three unknowns.
+    #[inline(always)]
+    fn bwd_sum_top(&self, y: &[f64], j: usize) -> f64 {
+        let m = self.len();
+        let mut s = y[j];
+        if j + 1 < m {
+            s = self.v1[j].mul_add(y[j + 1], s);
+        }
+        if j + 2 < m {
+            s = self.v2[j].mul_add(y[j + 2], s);
+        }
+        s
+    }
+
+    /// Solve `M_II x = r` for two right-hand sides: `x1`, `x2` receive the solutions of `r1`, `r2`.
     #[inline]
+    pub fn solve2_into(&self, r1: &[f64], r2: &[f64], x1: &mut [f64], x2: &mut [f64]) {
+        let m = self.len();
+        let (r1, r2, x1, x2) = (&r1[..m], &r2[..m], &mut x1[..m], &mut x2[..m]);
+        let (w, v) = self.coeffs();
+        // forward sweep: the sums, then the chain four unknowns apart
+        for j in 0..m.min(3) {
+            x1[j] = self.fwd_sum_head(r1, j);
+            x2[j] = self.fwd_sum_head(r2, j);
+        }
+        if m > 3 {
+            blocks!(m - 3, |i, T| {
+                Self::fwd_sum::<T>(&w, r1, i + 3).store(x1, i + 3);
+                Self::fwd_sum::<T>(&w, r2, i + 3).store(x2, i + 3);
+            });
+        }
+        self.chain_up(x1, x2);
+        // back substitution: the sums (in increasing order, in place: t_j reads y_{j+1..j+3},
+        // not yet overwritten), then the chain downwards
+        let top = m.saturating_sub(3);
+        blocks!(top, |i, T| {
+            let (s1, s2) = (Self::bwd_sum::<T>(&v, x1, i), Self::bwd_sum::<T>(&v, x2, i));
+            s1.store(x1, i);
+            s2.store(x2, i);
+        });
+        for j in top..m {
+            x1[j] = self.bwd_sum_top(x1, j);
+            x2[j] = self.bwd_sum_top(x2, j);
+        }
+        self.chain_down(x1, x2);
+    }
+
+    /// `y_j = s_j + c4_j y_{j-4}` in place, four unknowns per register.
+    #[inline(always)]
+    fn chain_up(&self, x1: &mut [f64], x2: &mut [f64]) {
+        let m = self.len();
+        let full = m - m % 4;
+        let c4 = &self.c4[..m];
+        let (mut p1, mut p2) = (F64x4::splat(0.0), F64x4::splat(0.0));
+        let mut j = 0;
+        while j < full {
+            let c = F64x4::load(c4, j);
+            p1 = c.mul_add(p1, F64x4::load(x1, j));
+            p2 = c.mul_add(p2, F64x4::load(x2, j));
+            p1.store(x1, j);
+            p2.store(x2, j);
+            j += 4;
+        }
+        // (below unknown 4, c4 = 0: nothing to add)
+        for j in full.max(4)..m {
+            x1[j] = c4[j].mul_add(x1[j - 4], x1[j]);
+            x2[j] = c4[j].mul_add(x2[j - 4], x2[j]);
+        }
+    }
+
+    /// `x_j = t_j + e4_j x_{j+4}` in place, from the top, four unknowns per register.
+    #[inline(always)]
+    fn chain_down(&self, x1: &mut [f64], x2: &mut [f64]) {
+        let m = self.len();
+        let e4 = &self.e4[..m];
+        let (mut p1, mut p2) = (F64x4::splat(0.0), F64x4::splat(0.0));
+        let mut j = m;
+        while j >= 4 {
+            j -= 4;
+            let c = F64x4::load(e4, j);
+            p1 = c.mul_add(p1, F64x4::load(x1, j));
+            p2 = c.mul_add(p2, F64x4::load(x2, j));
+            p1.store(x1, j);
+            p2.store(x2, j);
+        }
+        // (within 4 of the top, e4 = 0: nothing to add)
+        for j in (0..j.min(m.saturating_sub(4))).rev() {
+            x1[j] = e4[j].mul_add(x1[j + 4], x1[j]);
+            x2[j] = e4[j].mul_add(x2[j + 4], x2[j]);
+        }
+    }
+
+    /// [`MassFactor::solve2_into`] in place (bitwise the same result).
     pub fn solve2(&self, r1: &mut [f64], r2: &mut [f64]) {
-        let m = self.inv_den.len();
+        let m = self.len();
         let (r1, r2) = (&mut r1[..m], &mut r2[..m]);
-        let (d, mm, cp) = (&self.inv_den[..m], &self.m[..m], &self.cp[..m]);
-        let (mut y1, mut y2) = (r1[0] * d[0], r2[0] * d[0]);
-        r1[0] = y1;
-        r2[0] = y2;
-        for j in 1..m {
-            y1 = r1[j] * d[j] - mm[j] * y1;
-            y2 = r2[j] * d[j] - mm[j] * y2;
-            r1[j] = y1;
-            r2[j] = y2;
+        let (w, v) = self.coeffs();
+        // the forward sums from the top down, so that each reads unchanged r values
+        for j in (3..m).rev() {
+            r1[j] = Self::fwd_sum::<f64>(&w, r1, j);
+            r2[j] = Self::fwd_sum::<f64>(&w, r2, j);
         }
-        for j in (0..m - 1).rev() {
-            y1 = r1[j] - cp[j] * y1;
-            y2 = r2[j] - cp[j] * y2;
-            r1[j] = y1;
-            r2[j] = y2;
+        for j in (0..m.min(3)).rev() {
+            r1[j] = self.fwd_sum_head(r1, j);
+            r2[j] = self.fwd_sum_head(r2, j);
         }
+        self.chain_up(r1, r2);
+        let top = m.saturating_sub(3);
+        for j in 0..top {
+            r1[j] = Self::bwd_sum::<f64>(&v, r1, j);
+            r2[j] = Self::bwd_sum::<f64>(&v, r2, j);
+        }
+        for j in top..m {
+            r1[j] = self.bwd_sum_top(r1, j);
+            r2[j] = self.bwd_sum_top(r2, j);
+        }
+        self.chain_down(r1, r2);
     }
 }
 
@@ -67,29 +272,90 @@ impl MassFactor {
 mod tests {
     use super::*;
 
-    #[test]
-    fn solves_the_mass_system() {
-        let h = [0.1, 0.3, 0.2, 0.25, 0.15];
-        let f = MassFactor::new(&h);
-        let x = [1.0, -2.0, 0.5, 3.0];
-        // r = M_II x
+    /// `M_II x` for element sizes h.
+    fn apply(h: &[f64], x: &[f64]) -> Vec<f64> {
         let m = x.len();
-        let mut r = vec![0.0; m];
+        (0..m)
+            .map(|j| {
+                let mut r = (h[j] + h[j + 1]) / 3.0 * x[j];
+                if j > 0 {
+                    r += h[j] / 6.0 * x[j - 1];
+                }
+                if j + 1 < m {
+                    r += h[j + 1] / 6.0 * x[j + 1];
+                }
+                r
+            })
+            .collect()
+    }
+
+    /// The textbook Thomas algorithm, for comparison.
+    fn thomas(h: &[f64], r: &[f64]) -> Vec<f64> {
+        let m = r.len();
+        let diag: Vec<f64> = (0..m).map(|j| (h[j] + h[j + 1]) / 3.0).collect();
+        let off: Vec<f64> = (0..m.saturating_sub(1)).map(|j| h[j + 1] / 6.0).collect();
+        let (mut cp, mut y) = (vec![0.0; m], vec![0.0; m]);
         for j in 0..m {
-            r[j] = (h[j] + h[j + 1]) / 3.0 * x[j];
-            if j > 0 {
-                r[j] += h[j] / 6.0 * x[j - 1];
-            }
+            let (den, rr) = if j == 0 {
+                (diag[0], r[0])
+            } else {
+                (
+                    diag[j] - off[j - 1] * cp[j - 1],
+                    r[j] - off[j - 1] * y[j - 1],
+                )
+            };
             if j + 1 < m {
-                r[j] += h[j + 1] / 6.0 * x[j + 1];
+                cp[j] = off[j] / den;
             }
+            y[j] = rr / den;
         }
-        let mut r2 = r.clone();
-        let mut r3 = r2.clone();
-        f.solve2(&mut r2, &mut r3);
-        for j in 0..m {
-            assert!((r2[j] - x[j]).abs() < 1e-13);
-            assert_eq!(r2[j], r3[j]);
+        for j in (0..m.saturating_sub(1)).rev() {
+            y[j] -= cp[j] * y[j + 1];
+        }
+        y
+    }
+
+    #[test]
+    fn solves_the_mass_system_for_every_size() {
+        // every remainder modulo 4 of the unrolled sweeps, uniform and graded meshes
+        for m in 1..=23 {
+            for graded in [false, true] {
+                let h: Vec<f64> = (0..=m)
+                    .map(|k| {
+                        if graded {
+                            0.05 + 0.3 * ((k * 7919) % 13) as f64 / 13.0
+                        } else {
+                            0.1
+                        }
+                    })
+                    .collect();
+                let x: Vec<f64> = (0..m).map(|j| ((j * 37 + 11) % 17) as f64 - 8.5).collect();
+                let r = apply(&h, &x);
+                let r2: Vec<f64> = r.iter().map(|v| -2.0 * v + 1.0).collect();
+                let f = MassFactor::new(&h);
+                let (mut x1, mut x2) = (vec![0.0; m], vec![0.0; m]);
+                f.solve2_into(&r, &r2, &mut x1, &mut x2);
+                let reference = thomas(&h, &r);
+                let scale = x.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                for j in 0..m {
+                    assert!(
+                        (x1[j] - x[j]).abs() <= 1e-14 * scale,
+                        "m {m} j {j}: {} vs {}",
+                        x1[j],
+                        x[j]
+                    );
+                    assert!((x1[j] - reference[j]).abs() <= 1e-14 * scale, "m {m} j {j}");
+                }
+                let x2_expect = thomas(&h, &r2);
+                for j in 0..m {
+                    assert!((x2[j] - x2_expect[j]).abs() <= 1e-14 * (2.0 * scale + 1.0));
+                }
+                // in place: bitwise the same
+                let (mut i1, mut i2) = (r.clone(), r2.clone());
+                f.solve2(&mut i1, &mut i2);
+                assert_eq!(i1, x1, "m {m}");
+                assert_eq!(i2, x2, "m {m}");
+            }
         }
     }
 }

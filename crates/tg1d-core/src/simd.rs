@@ -1,0 +1,217 @@
+//! A minimal lane type for the per-node and per-element passes.
+//!
+//! The hot passes are written once, generic over [`Real`], and run on [`F64x4`] blocks of
+//! four nodes with an `f64` tail. `F64x4` is a plain `[f64; 4]` whose operations are written
+//! lane by lane: after inlining, the compiler turns each into one vector instruction (AVX2
+//! with the `x86-64-v3` target of `.cargo/config.toml`, two SSE2 instructions without it).
+//! Every lane operation is the IEEE operation of the scalar code (no contraction to FMA, no
+//! reassociation), so a node gives bitwise the same result whether it falls in a block or in
+//! the tail: results do not depend on the node count modulo 4.
+//!
+//! Why not autovectorization: the passes read and write 20 to 30 arrays, and LLVM gives up on
+//! the run-time alias checks that many pointers need (measured: the fused adjoint pass stayed
+//! scalar). Why not a crate (`wide`, `pulp`): the four operations needed here are 80 lines.
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// The arithmetic the generic passes use, for `f64` and for [`F64x4`].
+pub(crate) trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// every lane `x`
+    fn splat(x: f64) -> Self;
+    /// `s[i..i + LANES]`
+    fn load(s: &[f64], i: usize) -> Self;
+    /// `s[i..i + LANES] = self`
+    fn store(self, s: &mut [f64], i: usize);
+    /// `s[i..i + LANES] += self`
+    #[inline(always)]
+    fn add_to(self, s: &mut [f64], i: usize) {
+        (Self::load(s, i) + self).store(s, i)
+    }
+    /// the lanes moved up by one, `c` in the first: `[c, x0, x1, x2]` (for `f64`: `c`)
+    fn shift_in(self, c: f64) -> Self;
+    /// the last lane
+    fn last(self) -> f64;
+    /// lane-wise `self * a + b`, rounded once (an FMA instruction with the `x86-64-v3`
+    /// target; correctly rounded in software without one, so the result is the same)
+    fn mul_add(self, a: Self, b: Self) -> Self;
+    /// lane-wise natural logarithm
+    fn ln(self) -> Self;
+}
+
+impl Real for f64 {
+    #[inline(always)]
+    fn splat(x: f64) -> f64 {
+        x
+    }
+    #[inline(always)]
+    fn load(s: &[f64], i: usize) -> f64 {
+        s[i]
+    }
+    #[inline(always)]
+    fn store(self, s: &mut [f64], i: usize) {
+        s[i] = self;
+    }
+    #[inline(always)]
+    fn shift_in(self, c: f64) -> f64 {
+        c
+    }
+    #[inline(always)]
+    fn last(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn mul_add(self, a: f64, b: f64) -> f64 {
+        f64::mul_add(self, a, b)
+    }
+    #[inline(always)]
+    fn ln(self) -> f64 {
+        f64::ln(self)
+    }
+}
+
+/// Four lanes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub(crate) struct F64x4(pub [f64; 4]);
+
+macro_rules! lanewise {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for F64x4 {
+            type Output = F64x4;
+            #[inline(always)]
+            fn $f(self, o: F64x4) -> F64x4 {
+                let (a, b) = (self.0, o.0);
+                F64x4([a[0] $op b[0], a[1] $op b[1], a[2] $op b[2], a[3] $op b[3]])
+            }
+        }
+    };
+}
+lanewise!(Add, add, +);
+lanewise!(Sub, sub, -);
+lanewise!(Mul, mul, *);
+lanewise!(Div, div, /);
+
+impl Neg for F64x4 {
+    type Output = F64x4;
+    #[inline(always)]
+    fn neg(self) -> F64x4 {
+        let a = self.0;
+        F64x4([-a[0], -a[1], -a[2], -a[3]])
+    }
+}
+
+impl Real for F64x4 {
+    #[inline(always)]
+    fn splat(x: f64) -> F64x4 {
+        F64x4([x; 4])
+    }
+    #[inline(always)]
+    fn load(s: &[f64], i: usize) -> F64x4 {
+        let s = &s[i..i + 4];
+        F64x4([s[0], s[1], s[2], s[3]])
+    }
+    #[inline(always)]
+    fn store(self, s: &mut [f64], i: usize) {
+        s[i..i + 4].copy_from_slice(&self.0);
+    }
+    #[inline(always)]
+    fn shift_in(self, c: f64) -> F64x4 {
+        let a = self.0;
+        F64x4([c, a[0], a[1], a[2]])
+    }
+    #[inline(always)]
+    fn last(self) -> f64 {
+        self.0[3]
+    }
+    #[inline(always)]
+    fn mul_add(self, a: F64x4, b: F64x4) -> F64x4 {
+        let (x, y, z) = (self.0, a.0, b.0);
+        F64x4([
+            x[0].mul_add(y[0], z[0]),
+            x[1].mul_add(y[1], z[1]),
+            x[2].mul_add(y[2], z[2]),
+            x[3].mul_add(y[3], z[3]),
+        ])
+    }
+    #[inline(always)]
+    fn ln(self) -> F64x4 {
+        let a = self.0;
+        F64x4([a[0].ln(), a[1].ln(), a[2].ln(), a[3].ln()])
+    }
+}
+
+/// Run `body::<F64x4>(i)` for `i = 0, 4, 8, ...` while a whole block fits below `n`, then
+/// `body::<f64>(i)` for the rest.
+macro_rules! blocks {
+    ($n:expr, |$i:ident, $t:ident| $body:block) => {{
+        let n: usize = $n;
+        let mut $i = 0;
+        // (`i + 4 <= n` rather than `i < n - n % 4`: the compiler then sees that loads of
+        // `x[i..i + 4]` from slices of length n are in bounds, and drops the checks)
+        while $i + 4 <= n {
+            {
+                type $t = $crate::simd::F64x4;
+                $body
+            }
+            $i += 4;
+        }
+        while $i < n {
+            {
+                type $t = f64;
+                $body
+            }
+            $i += 1;
+        }
+    }};
+}
+pub(crate) use blocks;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lanes_are_the_scalar_operations() {
+        let a = F64x4([1.5, -2.25, 3.0e-7, 9.0]);
+        let b = F64x4([0.3, 7.0, -1.0e5, 2.0]);
+        let r = a * b + a / b - -a;
+        for l in 0..4 {
+            let (x, y) = (a.0[l], b.0[l]);
+            assert_eq!(r.0[l].to_bits(), (x * y + x / y - -x).to_bits());
+        }
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let mut w = [0.0; 5];
+        F64x4::load(&v, 1).store(&mut w, 0);
+        F64x4::splat(1.0).add_to(&mut w, 1);
+        assert_eq!(w, [2.0, 4.0, 5.0, 6.0, 1.0]);
+        let p = F64x4([0.5, 1.0, 2.0, 4.0]);
+        assert_eq!(a.shift_in(7.0).0, [7.0, 1.5, -2.25, 3.0e-7]);
+        assert_eq!(a.last(), 9.0);
+        assert_eq!(2.0f64.shift_in(7.0), 7.0);
+        let fm = a.mul_add(b, p);
+        for l in 0..4 {
+            assert_eq!(fm.0[l], a.0[l].mul_add(b.0[l], p.0[l]));
+            assert_eq!(p.ln().0[l], p.0[l].ln());
+        }
+    }
+
+    #[test]
+    fn blocks_visit_every_index_once() {
+        for n in 0..11 {
+            let mut seen = vec![0; n];
+            blocks!(n, |i, T| {
+                for l in 0..std::mem::size_of::<T>() / 8 {
+                    seen[i + l] += 1;
+                }
+            });
+            assert!(seen.iter().all(|&c| c == 1), "n = {n}");
+        }
+    }
+}
