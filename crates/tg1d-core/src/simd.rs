@@ -76,6 +76,28 @@ impl Real for f64 {
     }
 }
 
+/// A stride (in `f64`) of at least `len` for arrays laid out one after the other, such that
+/// their starts spread over the 4096-byte page offsets (consecutive starts 2496 bytes apart
+/// modulo 4096: sixteen arrays stay at least 192 bytes apart).
+///
+/// Arrays whose starts agree modulo 4096 make the processor see false dependencies between a
+/// store to one and a load from another at the same index ("4K aliasing"). Vectors of 1025
+/// `f64` allocated one after the other do (8 KiB plus the allocator's 16 bytes apart): at
+/// N = 1024 the adjoint element pass ran twice as slow as at N = 128 per node.
+pub(crate) fn staggered_stride(len: usize) -> usize {
+    let l8 = len.div_ceil(8) * 8;
+    l8 + (312 + 512 - l8 % 512) % 512
+}
+
+/// `vec![0.0; n]` with the capacity [`staggered_stride`]`(n)`, so that scratch arrays
+/// allocated one after another start at spread page offsets (the allocator usually places
+/// them consecutively; nothing depends on it but the speed).
+pub(crate) fn staggered_vec(n: usize) -> Vec<f64> {
+    let mut v = Vec::with_capacity(staggered_stride(n));
+    v.resize(n, 0.0);
+    v
+}
+
 /// Four lanes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(32))]
@@ -199,6 +221,22 @@ mod tests {
         for l in 0..4 {
             assert_eq!(fm.0[l], a.0[l].mul_add(b.0[l], p.0[l]));
             assert_eq!(p.ln().0[l], p.0[l].ln());
+        }
+    }
+
+    #[test]
+    fn staggered_strides_spread_the_page_offsets() {
+        for len in [1, 7, 8, 129, 130, 512, 1025, 4097, 100_000] {
+            let s = staggered_stride(len);
+            assert!(
+                s >= len && s < len + 520 && s % 8 == 0,
+                "len {len}: stride {s}"
+            );
+            let mut starts: Vec<usize> = (0..16).map(|k| (k * s * 8) % 4096).collect();
+            starts.sort_unstable();
+            starts.push(4096);
+            let gap = starts.windows(2).map(|w| w[1] - w[0]).min().unwrap();
+            assert!(gap >= 192, "len {len}: gap {gap}");
         }
     }
 

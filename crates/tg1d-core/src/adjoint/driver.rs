@@ -9,6 +9,7 @@ use crate::forward::{step, Setup, Workspace};
 use crate::history::{revolve, slots_for_budget, state_bytes, Action, Schedule};
 use crate::model::Problem;
 use crate::observe::{Misfit, ObsOperator, Observations};
+use crate::simd::staggered_stride;
 use serde::{Deserialize, Serialize};
 
 /// The memory the adjoint uses when no budget is given (2 GiB): every state when they fit,
@@ -42,7 +43,9 @@ pub struct GradientRun {
     op: ObsOperator,
     schedule: Schedule,
     split: usize,
-    slots: Vec<Vec<f64>>,
+    /// the snapshots, slot k at `[2 n k, 2 n (k + 1))`, one allocation (grown as slots are
+    /// first filled, which happens in slot order)
+    slots: Vec<f64>,
     work: Vec<f64>,
     next: Vec<f64>,
     ws: Workspace,
@@ -133,14 +136,22 @@ impl GradientRun {
     fn apply_storage(&mut self, act: Action) {
         match act {
             Action::Store { slot, .. } => {
-                if slot < self.slots.len() {
-                    self.slots[slot].copy_from_slice(&self.work);
+                let w = self.work.len();
+                if (slot + 1) * w <= self.slots.len() {
+                    self.slots[slot * w..(slot + 1) * w].copy_from_slice(&self.work);
                 } else {
-                    // slots are filled in order: allocate without zeroing
-                    self.slots.push(self.work.clone());
+                    // slots are filled in order
+                    if self.slots.capacity() == 0 {
+                        self.slots.reserve_exact(self.schedule.max_slots_used * w);
+                    }
+                    self.slots.extend_from_slice(&self.work);
                 }
             }
-            Action::Restore { slot, .. } => self.work.copy_from_slice(&self.slots[slot]),
+            Action::Restore { slot, .. } => {
+                let w = self.work.len();
+                self.work
+                    .copy_from_slice(&self.slots[slot * w..(slot + 1) * w]);
+            }
             _ => {}
         }
     }
@@ -207,10 +218,17 @@ impl GradientRun {
         let s_n = self.setup.n;
         let mut aw = AdjWorkspace::new(s_n);
         let mut acc = GradAcc::new(&self.setup);
-        let mut bar_next = vec![0.0; 2 * s_n];
-        let mut bar = vec![0.0; 2 * s_n];
+        // state adjoints: the area part at [0, n), the flux part at [off, off + n), off
+        // staggered so that the two parts do not alias modulo 4096 (see simd::staggered_stride)
+        let off = staggered_stride(s_n);
+        let mut bar_next = vec![0.0; off + s_n];
+        let mut bar = vec![0.0; off + s_n];
+        fn split_bar(v: &mut [f64], off: usize, n: usize) -> (&mut [f64], &mut [f64]) {
+            let (x, y) = v.split_at_mut(off);
+            (&mut x[..n], y)
+        }
         {
-            let (ab, qb) = split_state(&mut bar_next, s_n);
+            let (ab, qb) = split_bar(&mut bar_next, off, s_n);
             let a_final = &self.final_area;
             self.op.add_source(
                 self.setup.n_steps,
@@ -231,8 +249,8 @@ impl GradientRun {
                     bar.iter_mut().for_each(|v| *v = 0.0);
                     {
                         let (a, q) = self.work.split_at(s_n);
-                        let (anb, qnb) = split_state(&mut bar_next, s_n);
-                        let (ab, qb) = split_state(&mut bar, s_n);
+                        let (anb, qnb) = split_bar(&mut bar_next, off, s_n);
+                        let (ab, qb) = split_bar(&mut bar, off, s_n);
                         reverse_step(
                             &self.setup,
                             &mut aw,
@@ -287,7 +305,7 @@ impl GradientRun {
         g.inlet = acc.inlet;
         g.outlet = acc.outlet;
         g.initial_area.copy_from_slice(&bar_next[..s_n]);
-        g.initial_flux.copy_from_slice(&bar_next[s_n..]);
+        g.initial_flux.copy_from_slice(&bar_next[off..]);
         g.initial_area[0] += acc.u0_in[0];
         g.initial_flux[0] += acc.u0_in[1];
         if !g.windkessel.is_empty() {

@@ -4,7 +4,7 @@
 //! [`constants_pullback`] maps them onto `A0, beta0, A0', beta0', beta1` once per sweep.
 
 use crate::forward::NodeConsts;
-use crate::simd::Real;
+use crate::simd::{staggered_vec, Real};
 
 /// Adjoints of one node's kernel outputs `(f2, b2, h21, h22, bu21, bu22)` (of four nodes
 /// with `T = F64x4`).
@@ -41,17 +41,17 @@ pub(crate) struct ConstBar {
 
 impl ConstBar {
     pub fn new(n: usize) -> ConstBar {
-        let z = vec![0.0; n];
+        let z = || staggered_vec(n);
         ConstBar {
-            k: z.clone(),
-            g: z.clone(),
-            ca: z.clone(),
-            cb: z.clone(),
-            e1: z.clone(),
-            inv_a0: z.clone(),
-            node_alpha: z.clone(),
-            node_kr: z.clone(),
-            node_beta1: z,
+            k: z(),
+            g: z(),
+            ca: z(),
+            cb: z(),
+            e1: z(),
+            inv_a0: z(),
+            node_alpha: z(),
+            node_kr: z(),
+            node_beta1: z(),
             beta1: 0.0,
             alpha: 0.0,
             kr: 0.0,
@@ -123,29 +123,35 @@ pub(crate) fn kernel_vjp<T: Real>(
     let (al, kr) = (T::splat(alpha), T::splat(kr));
     let u = q * ia;
     let r = a * c.inv_a0;
-    let rp1 = r * p - one;
+    let rp1 = r.mul_add(p, -one);
     let pm1 = p - one;
     let e1 = c.e1;
     // outputs: f2 = al q u + K rp1; b2 = kr u + rp1 ca + a pm1 e1; h21 = G p - al u^2;
-    // h22 = 2 al u; bu21 = -kr u ia + p cb + pm1 e1; bu22 = kr ia
-    let ubar =
-        al * q * kb.f2 + kr * kb.b2 - two * al * u * kb.h21 + two * al * kb.h22 - kr * ia * kb.bu21;
-    let rp1bar = c.k * kb.f2 + c.ca * kb.b2;
-    let pm1bar = a * e1 * kb.b2 + e1 * kb.bu21;
-    let pbar = c.g * kb.h21 + c.cb * kb.bu21 + pm1bar + r * rp1bar;
+    // h22 = 2 al u; bu21 = -kr u ia + p cb + pm1 e1; bu22 = kr ia.
+    // Shared pieces: sa = q f2b - 2u h21b + 2 h22b (the alpha part of ubar),
+    // sk = b2b - ia bu21b (its Kr part), ab1 = a b2b + bu21b.
+    let sa = (-two * u).mul_add(kb.h21, two.mul_add(kb.h22, q * kb.f2));
+    let sk = kb.b2 - ia * kb.bu21;
+    let ab1 = a.mul_add(kb.b2, kb.bu21);
+    let ubar = al.mul_add(sa, kr * sk);
+    let rp1bar = c.k.mul_add(kb.f2, c.ca * kb.b2);
+    let pbar =
+        c.g.mul_add(kb.h21, c.cb.mul_add(kb.bu21, r.mul_add(rp1bar, e1 * ab1)));
     // p = r^beta1: dp/dr = beta1 p / r, and 1/r = A0/A (no division)
-    let rbar = p * rp1bar + pbar * T::splat(beta1) * p * (c.a0 * ia);
-    let iabar = -kr * u * kb.bu21 + kr * kb.bu22 + ubar * q;
-    let qbar = al * u * kb.f2 + ubar * ia;
-    let abar = pm1 * e1 * kb.b2 + rbar * c.inv_a0 - ia * ia * iabar;
+    let rbar = p * (pbar * T::splat(beta1)).mul_add(c.a0 * ia, rp1bar);
+    let iabar = kr.mul_add(kb.bu22 - u * kb.bu21, ubar * q);
+    let qbar = (al * u).mul_add(kb.f2, ubar * ia);
+    let abar = (pm1 * e1).mul_add(kb.b2, rbar.mul_add(c.inv_a0, -(ia * ia) * iabar));
     let out = NodeConstBar {
-        alpha: q * u * kb.f2 - u * u * kb.h21 + two * u * kb.h22,
-        kr: u * kb.b2 - u * ia * kb.bu21 + ia * kb.bu22,
+        // q u f2b - u^2 h21b + 2 u h22b
+        alpha: u * u.mul_add(kb.h21, sa),
+        // u b2b - u ia bu21b + ia bu22b
+        kr: u.mul_add(sk, ia * kb.bu22),
         k: rp1 * kb.f2,
         g: p * kb.h21,
         ca: rp1 * kb.b2,
         cb: p * kb.bu21,
-        e1: a * pm1 * kb.b2 + pm1 * kb.bu21,
+        e1: pm1 * ab1,
         inv_a0: rbar * a,
         beta1: if with_beta1 {
             pbar * p * r.ln()

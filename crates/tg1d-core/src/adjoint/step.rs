@@ -6,7 +6,7 @@ use crate::forward::{
     boundary_system, element, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcData,
     BcKind, Element, Setup, Side, Workspace,
 };
-use crate::simd::{blocks, Real};
+use crate::simd::{blocks, staggered_vec, Real};
 use crate::wall_law::{self, characteristics_jac, NIN};
 use nalgebra::Vector2;
 
@@ -81,11 +81,10 @@ pub(crate) struct AdjWorkspace {
 
 impl AdjWorkspace {
     pub fn new(n: usize) -> AdjWorkspace {
-        let z = vec![0.0; n];
         AdjWorkspace {
             fwd: Workspace::new(n),
-            ga: z.clone(),
-            gq: z,
+            ga: staggered_vec(n),
+            gq: staggered_vec(n),
             eb: ElemBars::new(n),
         }
     }
@@ -297,7 +296,7 @@ pub(crate) struct ElemBars {
 impl ElemBars {
     fn new(n: usize) -> ElemBars {
         ElemBars {
-            bars: std::array::from_fn(|_| vec![0.0; n + 1]),
+            bars: std::array::from_fn(|_| staggered_vec(n + 1)),
         }
     }
 }

@@ -6,7 +6,7 @@ pub mod tridiag;
 
 use crate::error::{Result, Tg1dError};
 use crate::model::{Condition, Problem};
-use crate::simd::{blocks, Real};
+use crate::simd::{blocks, staggered_vec, Real};
 use crate::wall_law::{self, characteristics, kernel, Characteristics, NodeInput, Scalars};
 use nalgebra::{Matrix2, Vector2};
 pub use tridiag::MassFactor;
@@ -180,12 +180,12 @@ impl NodeConsts {
         let n = a0.len();
         let irho = 1.0 / sc.rho;
         let mut c = NodeConsts {
-            inv_a0: vec![0.0; n],
-            k: vec![0.0; n],
-            g: vec![0.0; n],
-            ca: vec![0.0; n],
-            cb: vec![0.0; n],
-            e1: vec![0.0; n],
+            inv_a0: staggered_vec(n),
+            k: staggered_vec(n),
+            g: staggered_vec(n),
+            ca: staggered_vec(n),
+            cb: staggered_vec(n),
+            e1: staggered_vec(n),
         };
         for i in 0..n {
             let k = b0[i] * sc.beta1 * a0[i] * irho / (sc.beta1 + 1.0);
@@ -450,18 +450,18 @@ pub struct Workspace {
 impl Workspace {
     /// Scratch for `n` nodes.
     pub fn new(n: usize) -> Workspace {
-        let z = vec![0.0; n];
+        let z = || staggered_vec(n);
         Workspace {
-            f2: z.clone(),
-            b2: z.clone(),
-            h21: z.clone(),
-            h22: z.clone(),
-            bu21: z.clone(),
-            bu22: z.clone(),
-            ra: z.clone(),
-            rq: z.clone(),
-            ia: z.clone(),
-            p: z,
+            f2: z(),
+            b2: z(),
+            h21: z(),
+            h22: z(),
+            bu21: z(),
+            bu22: z(),
+            ra: z(),
+            rq: z(),
+            ia: z(),
+            p: z(),
         }
     }
 }
@@ -654,7 +654,9 @@ pub(crate) fn kernel_pass(
     kernel_pass_impl::<false>(s, ws, step, a, q)
 }
 
-/// [`kernel_pass`] that also keeps `1/A` and `r^beta1` of every node (for the adjoint).
+/// [`kernel_pass`] that also keeps `1/A` and `r^beta1` of every node, for the adjoint, and
+/// makes no checks: it runs on states the forward sweep checked (recomputed ones are bitwise
+/// the same).
 #[inline]
 pub(crate) fn kernel_pass_keep(
     s: &Setup,
@@ -738,7 +740,9 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
             kia[i] = ia;
             kp[i] = p;
         }
-        ok &= state_ok(lim[i], al, ai, qi, u, h21);
+        if !KEEP {
+            ok &= state_ok(lim[i], al, ai, qi, u, h21);
+        }
     }
     ok
 }
