@@ -38,11 +38,29 @@ pub(crate) trait Real:
     fn shift_in(self, c: f64) -> Self;
     /// the last lane
     fn last(self) -> f64;
-    /// lane-wise `self * a + b`, rounded once (an FMA instruction with the `x86-64-v3`
-    /// target; correctly rounded in software without one, so the result is the same)
+    /// lane-wise `self * a + b`: one fused multiply-add (rounded once) when the build targets
+    /// a processor with FMA (`x86-64-v3`, see `.cargo/config.toml`), a multiply and an add
+    /// otherwise (see [`fmadd`])
     fn mul_add(self, a: Self, b: Self) -> Self;
     /// lane-wise natural logarithm
     fn ln(self) -> Self;
+}
+
+/// `a * b + c`: fused (one rounding) when the target has FMA instructions, a multiply and an
+/// add when it does not. Without FMA in the target, `f64::mul_add` is a call into a software
+/// routine, tens of times slower than the two instructions (measured: a build without
+/// `x86-64-v3` spent a fifth of the gradient in it). Results are deterministic for a build;
+/// builds for the two kinds of target differ in the last bits.
+#[inline(always)]
+pub(crate) fn fmadd(a: f64, b: f64, c: f64) -> f64 {
+    #[cfg(target_feature = "fma")]
+    {
+        a.mul_add(b, c)
+    }
+    #[cfg(not(target_feature = "fma"))]
+    {
+        a * b + c
+    }
 }
 
 impl Real for f64 {
@@ -68,7 +86,7 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn mul_add(self, a: f64, b: f64) -> f64 {
-        f64::mul_add(self, a, b)
+        fmadd(self, a, b)
     }
     #[inline(always)]
     fn ln(self) -> f64 {
@@ -156,10 +174,10 @@ impl Real for F64x4 {
     fn mul_add(self, a: F64x4, b: F64x4) -> F64x4 {
         let (x, y, z) = (self.0, a.0, b.0);
         F64x4([
-            x[0].mul_add(y[0], z[0]),
-            x[1].mul_add(y[1], z[1]),
-            x[2].mul_add(y[2], z[2]),
-            x[3].mul_add(y[3], z[3]),
+            fmadd(x[0], y[0], z[0]),
+            fmadd(x[1], y[1], z[1]),
+            fmadd(x[2], y[2], z[2]),
+            fmadd(x[3], y[3], z[3]),
         ])
     }
     #[inline(always)]
@@ -219,7 +237,7 @@ mod tests {
         assert_eq!(2.0f64.shift_in(7.0), 7.0);
         let fm = a.mul_add(b, p);
         for l in 0..4 {
-            assert_eq!(fm.0[l], a.0[l].mul_add(b.0[l], p.0[l]));
+            assert_eq!(fm.0[l], fmadd(a.0[l], b.0[l], p.0[l]));
             assert_eq!(p.ln().0[l], p.0[l].ln());
         }
     }

@@ -164,7 +164,8 @@ pub fn area_from_pressure(p: f64, pext: f64, a0: f64, b0: f64, beta1: f64) -> Re
     })
 }
 
-/// Derivatives of [`area_from_pressure`] with respect to `(p, a0, b0, beta1)`, given its value `a`.
+/// Derivatives of [`area_from_pressure`] with respect to `(p, a0, b0, beta1)`, given its value
+/// `a`; the `beta1` one (a log) only `with_beta1` (0 otherwise).
 #[inline]
 pub fn area_from_pressure_grad(
     p: f64,
@@ -173,6 +174,7 @@ pub fn area_from_pressure_grad(
     b0: f64,
     beta1: f64,
     a: f64,
+    with_beta1: bool,
 ) -> [f64; 4] {
     let base = 1.0 + (p - pext) / b0;
     let da_dbase = a / (beta1 * base);
@@ -180,7 +182,11 @@ pub fn area_from_pressure_grad(
         da_dbase / b0,
         a / a0,
         da_dbase * (-(p - pext) / (b0 * b0)),
-        -a * base.ln() / (beta1 * beta1),
+        if with_beta1 {
+            -a * base.ln() / (beta1 * beta1)
+        } else {
+            0.0
+        },
     ]
 }
 
@@ -348,6 +354,61 @@ pub fn characteristics_jac(x: &NodeInput, s: &Scalars) -> (Characteristics, [[f6
     j[I_B1] = -(b0 * irho * r * p * (1.0 + b1 * lr)) * da0 + a * irho * p * lr * db0;
     j[I_KR] = u;
     (ch, jac)
+}
+
+/// The vector–Jacobian product of [`characteristics`]: the gradient of
+/// `bars[0] lambda1 + bars[1] lambda2 + bars[2] s2` with respect to the 9 node inputs (order
+/// of [`NodeInput::as_array`]), in reverse mode: a third of the work of
+/// [`characteristics_jac`]. `with_beta1`: also the `beta1` entry (it needs a log); 0 otherwise.
+pub fn characteristics_vjp(
+    x: &NodeInput,
+    s: &Scalars,
+    bars: [f64; 3],
+    with_beta1: bool,
+) -> [f64; NIN] {
+    let (a, q, a0, b0, da0, db0) = (x.a, x.q, x.a0, x.b0, x.da0, x.db0);
+    let (al, b1, kr) = (s.alpha, s.beta1, s.kr);
+    // forward: the intermediate values of `characteristics`
+    let ia = 1.0 / a;
+    let u = q * ia;
+    let r = a / a0;
+    let p = pow_b1(r, b1);
+    let irho = 1.0 / s.rho;
+    let c2 = b0 * b1 * p * irho;
+    let sq = (c2 + al * (al - 1.0) * u * u).sqrt();
+    let g = c2 * r;
+    let pm1 = p - 1.0;
+    // reverse: lambda1 = al u + sq, lambda2 = al u - sq,
+    // s2 = kr u - g da0 + a (p - 1) irho db0
+    let [l1b, l2b, s2b] = bars;
+    let lsum = l1b + l2b;
+    let disc_b = (l1b - l2b) / (2.0 * sq);
+    let mut out = [0.0; NIN];
+    out[I_KR] = s2b * u;
+    out[I_DA0] = -s2b * g;
+    out[I_DB0] = s2b * a * pm1 * irho;
+    // disc = c2 + al (al - 1) u^2
+    out[I_ALPHA] = lsum * u + disc_b * (2.0 * al - 1.0) * u * u;
+    let u_b = lsum * al + s2b * kr + disc_b * al * (al - 1.0) * 2.0 * u;
+    let g_b = -s2b * da0;
+    let c2_b = disc_b + g_b * r;
+    let mut r_b = g_b * c2;
+    let p_b = s2b * a * irho * db0 + c2_b * b0 * b1 * irho;
+    let mut a_b = s2b * pm1 * irho * db0;
+    out[I_B0] = c2_b * b1 * p * irho;
+    let mut b1_b = c2_b * b0 * p * irho;
+    // p = r^beta1: dp/dr = beta1 p / r
+    r_b += p_b * b1 * p / r;
+    if with_beta1 {
+        b1_b += p_b * p * r.ln();
+        out[I_B1] = b1_b;
+    }
+    // r = a / a0, u = q / a
+    a_b += r_b / a0 - u_b * u * ia;
+    out[I_A0] = -r_b * r / a0;
+    out[I_Q] = u_b * ia;
+    out[I_A] = a_b;
+    out
 }
 
 /// F(U) as a 2-vector (SPEC §1).
@@ -519,6 +580,34 @@ mod tests {
     }
 
     #[test]
+    fn characteristics_vjp_is_the_transposed_jacobian() {
+        for beta1 in [0.5, 0.6] {
+            let (x, s) = sample(beta1);
+            let (_, jac) = characteristics_jac(&x, &s);
+            for bars in [
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.3, -1.7, 2.9e3],
+            ] {
+                for with_b1 in [true, false] {
+                    let v = characteristics_vjp(&x, &s, bars, with_b1);
+                    for j in 0..NIN {
+                        let jt: f64 = (0..3).map(|r| jac[r][j] * bars[r]).sum();
+                        let expect = if j == I_B1 && !with_b1 { 0.0 } else { jt };
+                        let scale = jt.abs().max(v[j].abs()).max(1e-300);
+                        assert!(
+                            (v[j] - expect).abs() <= 1e-12 * scale,
+                            "beta1 {beta1} bars {bars:?} input {j}: {} vs {expect}",
+                            v[j]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn eigen_pairs_are_left_eigenvectors_of_h() {
         let (x, s) = sample(0.5);
         let h = jacobian_h(&x, &s);
@@ -540,7 +629,7 @@ mod tests {
             let p = 1.3e4;
             let a = area_from_pressure(p, pext, a0, b0, beta1).unwrap();
             assert!((psi(a, a0, b0, beta1) + pext - p).abs() < 1e-9 * p);
-            let g = area_from_pressure_grad(p, pext, a0, b0, beta1, a);
+            let g = area_from_pressure_grad(p, pext, a0, b0, beta1, a, true);
             let v = [p, a0, b0, beta1];
             for j in 0..4 {
                 let h = 1e-6 * v[j].abs();

@@ -246,7 +246,7 @@ impl GradientRun {
             match act {
                 Action::Advance { from, to } => self.advance(from, to, false)?,
                 Action::Reverse { step: k } => {
-                    bar.iter_mut().for_each(|v| *v = 0.0);
+                    // (reverse_step writes the adjoint of U^k: no zeroing)
                     {
                         let (a, q) = self.work.split_at(s_n);
                         let (anb, qnb) = split_bar(&mut bar_next, off, s_n);
@@ -300,7 +300,8 @@ impl GradientRun {
         mesh.derivative_transpose_add(&acc.da0, &mut g.a0);
         mesh.derivative_transpose_add(&acc.db0, &mut g.beta0);
         g.alpha = acc.alpha;
-        g.beta1 = acc.beta1;
+        // a vessel built from beta fixes beta1 = 1/2: its adjoint is not computed
+        g.beta1 = if acc.with_beta1 { acc.beta1 } else { 0.0 };
         g.kr = acc.kr;
         g.inlet = acc.inlet;
         g.outlet = acc.outlet;

@@ -25,7 +25,8 @@ pub struct InputVector {
     pub a0: Vec<f64>,
     /// per node
     pub beta0: Vec<f64>,
-    /// scalar
+    /// scalar; in a gradient, 0 for a vessel built from beta (which fixes beta1 = 1/2: that
+    /// adjoint, a log per node and step, is not computed)
     pub beta1: f64,
     /// scalar
     pub alpha: f64,

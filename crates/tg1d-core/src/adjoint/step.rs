@@ -7,7 +7,7 @@ use crate::forward::{
     BcKind, Element, Setup, Side, Workspace,
 };
 use crate::simd::{blocks, staggered_vec, Real};
-use crate::wall_law::{self, characteristics_jac, NIN};
+use crate::wall_law::{self, characteristics_vjp, NIN};
 use nalgebra::Vector2;
 
 /// Accumulated adjoints of the model inputs over the sweep.
@@ -144,7 +144,13 @@ fn reverse_boundary(
         BcKind::Pressure => {
             let p = bc.value(n);
             let g = wall_law::area_from_pressure_grad(
-                p, s.pext, s.a0[b], s.b0[b], s.sc.beta1, sys.datum,
+                p,
+                s.pext,
+                s.a0[b],
+                s.b0[b],
+                s.sc.beta1,
+                sys.datum,
+                acc.with_beta1,
             );
             let out = match side {
                 Side::Inlet => &mut acc.inlet,
@@ -203,18 +209,20 @@ fn reverse_boundary(
         Side::Inlet => (lam_o_bar, lam_c_bar),
         Side::Outlet => (lam_c_bar, lam_o_bar),
     };
-    let (_, jac) = characteristics_jac(&s.node_input(b, a[b], q[b]), &s.sc);
-    let mut g = [0.0; NIN];
-    for (j, gj) in g.iter_mut().enumerate() {
-        *gj = jac[0][j] * l1_bar + jac[1][j] * l2_bar + jac[2][j] * s2_bar;
-    }
+    let g = characteristics_vjp(
+        &s.node_input(b, a[b], q[b]),
+        &s.sc,
+        [l1_bar, l2_bar, s2_bar],
+        acc.with_beta1,
+    );
     let (ab, qb) = (&mut abar[b], &mut qbar[b]);
     acc.add_node(b, &g, ab, qb);
     Ok(())
 }
 
 /// Reverse of step n. On entry `(an_bar, qn_bar)` is the adjoint of `U^{n+1}` (it is
-/// consumed); the adjoint of `U^n` through this step is added to `(abar, qbar)`. `(a, q)` is
+/// consumed); the adjoint of `U^n` through this step is written to `(abar, qbar)` (their
+/// previous contents are overwritten). `(a, q)` is
 /// `U^n`; `ub_next = [U_0^{n+1}, U_N^{n+1}]`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn reverse_step(
@@ -248,6 +256,10 @@ pub(crate) fn reverse_step(
     qn_bar[0] -= s.h6[0] * w.gq[1];
     an_bar[nn - 1] -= s.h6[nn - 2] * w.ga[nn - 2];
     qn_bar[nn - 1] -= s.h6[nn - 2] * w.gq[nn - 2];
+    // 3'. + 1'. element-wise assembly of the right-hand side (see forward::assemble_rhs)
+    // and the nodal kernel VJP: they write (not add to) the adjoint of U^n ...
+    assembly_and_kernel_vjp(s, w, a, q, abar, qbar, acc);
+    // ... to which the boundary systems add
     // 4'. boundary systems
     reverse_boundary(
         s,
@@ -273,9 +285,6 @@ pub(crate) fn reverse_step(
         qbar,
         acc,
     )?;
-    // 3'. + 1'. element-wise assembly of the right-hand side (see forward::assemble_rhs),
-    // fused with the nodal kernel VJP: node e is complete once elements e-1 and e are done.
-    assembly_and_kernel_vjp(s, w, a, q, abar, qbar, acc);
     Ok(())
 }
 
@@ -586,8 +595,8 @@ fn node_vjp<T: Real, const B1: bool>(
         kb,
         B1,
     );
-    (da + ab).add_to(o.abar, i);
-    (dq + qb).add_to(o.qbar, i);
+    (da + ab).store(o.abar, i);
+    (dq + qb).store(o.qbar, i);
     c.inv_a0.add_to(o.inv_a0, i);
     c.k.add_to(o.k, i);
     c.g.add_to(o.g, i);

@@ -105,7 +105,7 @@ fn tangent_boundary(
         BcKind::Pressure => {
             let p = bc.value(n);
             let g = wall_law::area_from_pressure_grad(
-                p, s.pext, s.a0[b], s.b0[b], s.sc.beta1, sys.datum,
+                p, s.pext, s.a0[b], s.b0[b], s.sc.beta1, sys.datum, true,
             );
             let dp = interp_tangent(bc, n, dsamples);
             (

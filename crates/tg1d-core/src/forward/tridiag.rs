@@ -16,7 +16,7 @@
 //! the unrolled solve is as accurate as the plain one (tested below against it and against the
 //! residual).
 
-use crate::simd::{blocks, F64x4, Real};
+use crate::simd::{blocks, fmadd, F64x4, Real};
 
 /// Factored `M_II` for interior nodes `1..N-1`.
 #[derive(Clone, Debug)]
@@ -120,10 +120,10 @@ impl MassFactor {
     fn fwd_sum_head(&self, r: &[f64], j: usize) -> f64 {
         let mut s = self.w0[j] * r[j];
         if j >= 1 {
-            s = self.w1[j].mul_add(r[j - 1], s);
+            s = fmadd(self.w1[j], r[j - 1], s);
         }
         if j >= 2 {
-            s = self.w2[j].mul_add(r[j - 2], s);
+            s = fmadd(self.w2[j], r[j - 2], s);
         }
         s
     }
@@ -154,10 +154,10 @@ impl MassFactor {
         let m = self.len();
         let mut s = y[j];
         if j + 1 < m {
-            s = self.v1[j].mul_add(y[j + 1], s);
+            s = fmadd(self.v1[j], y[j + 1], s);
         }
         if j + 2 < m {
-            s = self.v2[j].mul_add(y[j + 2], s);
+            s = fmadd(self.v2[j], y[j + 2], s);
         }
         s
     }
@@ -213,8 +213,8 @@ impl MassFactor {
         }
         // (below unknown 4, c4 = 0: nothing to add)
         for j in full.max(4)..m {
-            x1[j] = c4[j].mul_add(x1[j - 4], x1[j]);
-            x2[j] = c4[j].mul_add(x2[j - 4], x2[j]);
+            x1[j] = fmadd(c4[j], x1[j - 4], x1[j]);
+            x2[j] = fmadd(c4[j], x2[j - 4], x2[j]);
         }
     }
 
@@ -235,8 +235,8 @@ impl MassFactor {
         }
         // (within 4 of the top, e4 = 0: nothing to add)
         for j in (0..j.min(m.saturating_sub(4))).rev() {
-            x1[j] = e4[j].mul_add(x1[j + 4], x1[j]);
-            x2[j] = e4[j].mul_add(x2[j + 4], x2[j]);
+            x1[j] = fmadd(e4[j], x1[j + 4], x1[j]);
+            x2[j] = fmadd(e4[j], x2[j + 4], x2[j]);
         }
     }
 
