@@ -3,8 +3,8 @@
 use super::kernel::{kernel_vjp, ConstBar, KernelBar, NodeConst};
 use crate::error::Result;
 use crate::forward::{
-    boundary_system, element, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcData,
-    BcKind, Element, Setup, Side, Workspace,
+    boundary_system, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcData, BcKind,
+    Setup, Side, Workspace,
 };
 use crate::simd::{blocks, staggered_vec, Real};
 use crate::wall_law::{self, characteristics_vjp, NIN};
@@ -334,7 +334,6 @@ fn assembly_and_kernel_vjp(
 /// `N - 1`, node arrays `N`), so that the compiler sees the block loads in bounds.
 struct ElemIn<'a> {
     dt: f64,
-    h: &'a [f64],
     ih: &'a [f64],
     h3: &'a [f64],
     h6: &'a [f64],
@@ -358,7 +357,6 @@ fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64]) {
     let k = &w.fwd;
     let x = ElemIn {
         dt: s.dt,
-        h: &s.h[..m],
         ih: &s.ih[..m],
         h3: &s.h3[..m],
         h6: &s.h6[..m],
@@ -495,70 +493,63 @@ fn node_pass<const B1: bool>(
 /// `da_l, dq_l, f2_l, b2_l, da_r, dq_r, f2_r, b2_r, h21, h22, bu21, bu22` (`_l`: to its left
 /// node, `_r`: to its right node; the last four, halves of the bars of the element means, go
 /// to both); of elements `e..e+4` with `T = F64x4`.
+///
+/// The reverse of [`crate::forward::assemble_rhs`] for one element (see [`element`] for the
+/// forward quantities), written on the sums `s21 = H21_a + H21_b`, ... (the means are half of
+/// them) with the constant factors folded and fused multiply-adds: the forward element
+/// `w1 = dt^2/2 v2`, `w2 = dt^2/2 (he21 v1 + he22 v2)`, `x2 = dt^2/4 (be21 dq + be22 df2)`,
+/// `z_n = q_n + zfac b2_n`, `zfac = -dt + dt^2/2 be22`, `v1 = dq/h`, `v2 = (b2_a + b2_b)/2 + df2/h`.
 #[inline(always)]
 fn element_bar<T: Real>(e: usize, x: &ElemIn) -> [T; 12] {
     let dt = x.dt;
     let sp = T::splat;
     let ld = T::load;
-    let (hdt2, qdt2, hdt, half) = (sp(0.5 * dt * dt), sp(0.25 * dt * dt), sp(0.5 * dt), sp(0.5));
+    let hdt = sp(0.5 * dt);
+    let hdt2 = sp(0.5 * dt * dt);
+    let half = sp(0.5);
     let (ia, ib) = (e, e + 1);
     let (gaa, gab, gqa, gqb) = (ld(x.ga, ia), ld(x.ga, ib), ld(x.gq, ia), ld(x.gq, ib));
-    let Element {
-        ih,
-        he21,
-        he22,
-        be21,
-        be22,
-        dq,
-        df2,
-        v1,
-        v2,
-        zfac,
-        ..
-    } = element(
-        e,
-        ld(x.h, e),
-        ld(x.ih, e),
-        dt,
-        x.q,
-        x.f2,
-        x.b2,
-        x.h21,
-        x.h22,
-        x.bu21,
-        x.bu22,
-    );
-    let (h3, h6) = (ld(x.h3, e), ld(x.h6, e));
+    let (ih, h3, h6) = (ld(x.ih, e), ld(x.h3, e), ld(x.h6, e));
+    let (b2a, b2b) = (ld(x.b2, ia), ld(x.b2, ib));
+    // the element's forward quantities (sums, not means)
+    let s21 = ld(x.h21, ia) + ld(x.h21, ib);
+    let s22 = ld(x.h22, ia) + ld(x.h22, ib);
+    let t21 = ld(x.bu21, ia) + ld(x.bu21, ib);
+    let t22 = ld(x.bu22, ia) + ld(x.bu22, ib);
+    let dq = ld(x.q, ib) - ld(x.q, ia);
+    let df2 = ld(x.f2, ib) - ld(x.f2, ia);
+    let v1 = dq * ih;
+    let v2 = df2.mul_add(ih, half * (b2a + b2b));
+    let zfac = sp(0.25 * dt * dt).mul_add(t22, sp(-dt));
+    // adjoints of the row parts
     let w1_bar = gaa - gab;
-    let w2_bar = gqa - gqb;
     let x2_bar = gqa + gqb;
-    let za2_bar = h3 * gqa + h6 * gqb;
-    let zb2_bar = h6 * gqa + h3 * gqb;
-    // z_n = q_n + zfac b2_n; x2 = qdt2 (be21 dq + be22 df2); w2 = hdt2 (he21 v1 + he22 v2); w1 = hdt2 v2
-    let be22_bar = hdt2 * (za2_bar * ld(x.b2, ia) + zb2_bar * ld(x.b2, ib)) + qdt2 * df2 * x2_bar;
-    let be21_bar = qdt2 * dq * x2_bar;
-    let he21_bar = hdt2 * v1 * w2_bar;
-    let he22_bar = hdt2 * v2 * w2_bar;
-    let v1_bar = hdt2 * he21 * w2_bar;
-    let v2_bar = hdt2 * he22 * w2_bar + hdt2 * w1_bar;
-    let dq_bar = qdt2 * be21 * x2_bar + v1_bar * ih;
-    let df2_bar = qdt2 * be22 * x2_bar + v2_bar * ih;
+    let za2_bar = h3.mul_add(gqa, h6 * gqb);
+    let zb2_bar = h6.mul_add(gqa, h3 * gqb);
+    // hh = dt^2/4 w2bar (= half the factor of he21, he22), qh = dt^2/8 x2bar (of be21, be22)
+    let hh = sp(0.25 * dt * dt) * (gqa - gqb);
+    let qh = sp(0.125 * dt * dt) * x2_bar;
+    let v1_bar = hh * s21;
+    let v2_bar = hh.mul_add(s22, hdt2 * w1_bar);
+    let dq_bar = qh.mul_add(t21, v1_bar * ih);
+    let df2_bar = qh.mul_add(t22, v2_bar * ih);
+    let hv2 = half * v2_bar;
     [
         // the left node ia
-        h3 * gaa + h6 * gab,
-        hdt * gab + za2_bar - dq_bar,
-        hdt * gqb - df2_bar,
-        zfac * za2_bar + half * v2_bar,
+        h3.mul_add(gaa, h6 * gab),
+        hdt.mul_add(gab, za2_bar - dq_bar),
+        hdt.mul_add(gqb, -df2_bar),
+        zfac.mul_add(za2_bar, hv2),
         // the right node ib
-        h6 * gaa + h3 * gab,
-        -hdt * gaa + zb2_bar + dq_bar,
-        -hdt * gqa + df2_bar,
-        zfac * zb2_bar + half * v2_bar,
-        // both nodes: the element means
-        half * he21_bar,
-        half * he22_bar,
-        half * be21_bar,
-        half * be22_bar,
+        h6.mul_add(gaa, h3 * gab),
+        (-hdt).mul_add(gaa, zb2_bar + dq_bar),
+        (-hdt).mul_add(gqa, df2_bar),
+        zfac.mul_add(zb2_bar, hv2),
+        // both nodes: halves of the bars of the element means
+        hh * v1,
+        hh * v2,
+        qh * dq,
+        sp(0.25 * dt * dt).mul_add(za2_bar.mul_add(b2a, zb2_bar * b2b), qh * df2),
     ]
 }
 

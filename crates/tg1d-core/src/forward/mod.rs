@@ -747,7 +747,8 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
     ok
 }
 
-/// The element quantities of the assembly of SPEC §3 (forward, tangent and adjoint share them):
+/// The element quantities of the assembly of SPEC §3 (the forward and the tangent share them;
+/// the adjoint's `element_bar` uses them as sums, with its constants folded):
 /// the element means of H and B_U, the differences of Q and F2, `v = B_s/2 + dF/h` and
 /// `zfac = -dt + dt^2/2 BU_e22` (so that `Z_n = (A_n, Q_n + zfac B2_n)`). `T` is `f64` (one
 /// element) or [`F64x4`] (four consecutive elements).
