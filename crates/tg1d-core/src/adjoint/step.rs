@@ -3,8 +3,8 @@
 use super::kernel::{kernel_vjp, ConstBar, KernelBar, NodeConst};
 use crate::error::Result;
 use crate::forward::{
-    boundary_system, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcData, BcKind,
-    Setup, Side, Workspace,
+    boundary_system, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcKind, Setup, Side,
+    Workspace,
 };
 use crate::simd::{blocks, staggered_vec, Real};
 use crate::wall_law::{self, characteristics_vjp, NIN};
@@ -90,10 +90,9 @@ impl AdjWorkspace {
     }
 }
 
-/// Add `databar` to the samples that the datum of step n interpolates.
+/// Add `databar` to the samples that a datum with interpolation weights `(k, w)` interpolates.
 #[inline]
-fn add_to_samples(bc: &BcData, n: usize, databar: f64, out: &mut [f64]) {
-    let (k, w) = bc.weights(n);
+fn add_to_samples((k, w): (usize, f64), databar: f64, out: &mut [f64]) {
     out[k] += (1.0 - w) * databar;
     out[k + 1] += w * databar;
 }
@@ -139,10 +138,10 @@ fn reverse_boundary(
                 Side::Inlet => &mut acc.inlet,
                 Side::Outlet => &mut acc.outlet,
             };
-            add_to_samples(bc, n, rhs_bar, out);
+            add_to_samples(sys.wts, rhs_bar, out);
         }
         BcKind::Pressure => {
-            let p = bc.value(n);
+            let p = bc.value_at(sys.wts);
             let g = wall_law::area_from_pressure_grad(
                 p,
                 s.pext,
@@ -156,7 +155,7 @@ fn reverse_boundary(
                 Side::Inlet => &mut acc.inlet,
                 Side::Outlet => &mut acc.outlet,
             };
-            add_to_samples(bc, n, rhs_bar * g[0], out);
+            add_to_samples(sys.wts, rhs_bar * g[0], out);
             acc.a0[b] += rhs_bar * g[1];
             acc.b0[b] += rhs_bar * g[2];
             acc.beta1 += rhs_bar * g[3];

@@ -111,7 +111,12 @@ impl BcData {
     /// The datum for step n.
     #[inline]
     pub fn value(&self, n: usize) -> f64 {
-        let (k, w) = self.weights(n);
+        self.value_at(self.weights(n))
+    }
+
+    /// The datum for interpolation weights `(k, w)` (of [`BcData::weights`]).
+    #[inline]
+    pub fn value_at(&self, (k, w): (usize, f64)) -> f64 {
         let v = self.samples();
         (1.0 - w) * v[k] + w * v[k + 1]
     }
@@ -476,6 +481,8 @@ pub(crate) struct BoundarySystem {
     pub e: Vector2<f64>,
     /// the datum of the physical condition (data value, or area from pressure)
     pub datum: f64,
+    /// interpolation weights of the datum (`BcData::weights` of step n; unused without data)
+    pub wts: (usize, f64),
 }
 
 /// Build the boundary system of `side` for step n from the state `(a, q)` at step n.
@@ -498,17 +505,18 @@ pub(crate) fn boundary_system(
     let e = ub - (sigma * lam_c * s.dt / h) * (unb - ub) - Vector2::new(0.0, s.dt * ch.s2);
     let l_out = Vector2::new(-lam_o, 1.0);
     let bc = s.bc(side);
+    let wts = bc.weights(n);
     let (row, rhs, datum) = match bc.kind {
         BcKind::Flux => {
-            let d = bc.value(n);
+            let d = bc.value_at(wts);
             (Vector2::new(0.0, 1.0), d, d)
         }
         BcKind::Area => {
-            let d = bc.value(n);
+            let d = bc.value_at(wts);
             (Vector2::new(1.0, 0.0), d, d)
         }
         BcKind::Pressure => {
-            let p = bc.value(n);
+            let p = bc.value_at(wts);
             let ab = wall_law::area_from_pressure(p, s.pext, s.a0[b], s.b0[b], s.sc.beta1)
                 .map_err(|base| Tg1dError::WallLaw {
                     place: side.name(),
@@ -540,6 +548,7 @@ pub(crate) fn boundary_system(
         ch,
         e,
         datum,
+        wts,
     })
 }
 
