@@ -287,11 +287,18 @@ pub(crate) fn reverse_step(
     Ok(())
 }
 
+/// Entries before element 0 in the element-bar arrays: four, so that element e sits at the
+/// same offset modulo the four lanes as node e in the other arrays (the element pass's stores
+/// then do not straddle cache lines more often than its loads); entry `PAD - 1` stays zero
+/// (the left element of node 0), and so does entry `PAD + N - 1` (the right element of the
+/// last node).
+const PAD: usize = 4;
+
 /// The element bars of the reversed assembly (pass 1 of 2). Element e writes at index
-/// `e + 1` of arrays of `N + 1` entries (entries 0 and N stay zero), so that node i finds the
-/// part of its left element (i is that element's right node) at `[i]` (`*_r`) and the part of
-/// its right element (i is its left node) at `[i + 1]` (`*_l`). The four mean-value bars are
-/// shared by both nodes of an element.
+/// `e + PAD` of arrays of `N + PAD` entries, so that node i finds the part of its left element
+/// (i is that element's right node) at `[i - 1 + PAD]` (`*_r`) and the part of its right
+/// element (i is its left node) at `[i + PAD]` (`*_l`). The four mean-value bars are shared by
+/// both nodes of an element.
 ///
 /// (One fused pass, the bars of four elements going to their nodes through a lane shift in
 /// registers, was measured 30 % slower: the 16 AVX2 registers spill.)
@@ -304,7 +311,7 @@ pub(crate) struct ElemBars {
 impl ElemBars {
     fn new(n: usize) -> ElemBars {
         ElemBars {
-            bars: std::array::from_fn(|_| staggered_vec(n + 1)),
+            bars: std::array::from_fn(|_| staggered_vec(n + PAD)),
         }
     }
 }
@@ -372,18 +379,18 @@ fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64]) {
     let [o0, o1, o2, o3, o4, o5, o6, o7, o8, o9, o10, o11] = &mut w.eb.bars;
     // element e is written at e + 1
     let out: [&mut [f64]; 12] = [
-        &mut o0[1..=m],
-        &mut o1[1..=m],
-        &mut o2[1..=m],
-        &mut o3[1..=m],
-        &mut o4[1..=m],
-        &mut o5[1..=m],
-        &mut o6[1..=m],
-        &mut o7[1..=m],
-        &mut o8[1..=m],
-        &mut o9[1..=m],
-        &mut o10[1..=m],
-        &mut o11[1..=m],
+        &mut o0[PAD..PAD + m],
+        &mut o1[PAD..PAD + m],
+        &mut o2[PAD..PAD + m],
+        &mut o3[PAD..PAD + m],
+        &mut o4[PAD..PAD + m],
+        &mut o5[PAD..PAD + m],
+        &mut o6[PAD..PAD + m],
+        &mut o7[PAD..PAD + m],
+        &mut o8[PAD..PAD + m],
+        &mut o9[PAD..PAD + m],
+        &mut o10[PAD..PAD + m],
+        &mut o11[PAD..PAD + m],
     ];
     blocks!(m, |e, T| {
         let b = element_bar::<T>(e, &x);
@@ -472,9 +479,11 @@ fn node_pass<const B1: bool>(
         beta1: &mut cb.node_beta1[..n],
     };
     // node i: the `_r` part of element i-1 at [i], the `_l` part of element i at [i + 1]
-    let eb: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][..=n]);
+    // element e is at e + PAD: node i's left element at i - 1 + PAD, its right one at i + PAD
+    let eb_r: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][PAD - 1..PAD - 1 + n]);
+    let eb_l: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][PAD..PAD + n]);
     blocks!(n, |i, T| {
-        let two = |r: usize, l: usize| T::load(eb[r], i) + T::load(eb[l], i + 1);
+        let two = |r: usize, l: usize| T::load(eb_r[r], i) + T::load(eb_l[l], i);
         let kb = KernelBar {
             f2: two(6, 2),
             b2: two(7, 3),
