@@ -163,7 +163,7 @@ fn checkpointed_gradient_is_bitwise_the_full_history_one() {
     let obs = small_observations(&p);
     let (m_full, g_full, st_full) = gradient(&p, &obs, None).unwrap();
     assert_eq!(st_full.recomputed_steps, 0);
-    let state = 2 * 8 * p.vessel.mesh.n_nodes();
+    let state = tg1d_core::history::state_bytes(p.vessel.mesh.n_nodes());
     for slots in [1usize, 2, 3, 7, 40, 299] {
         let budget =
             (slots + 4) * state + 4 * 300 * std::mem::size_of::<tg1d_core::history::Action>();

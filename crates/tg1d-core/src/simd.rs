@@ -8,6 +8,9 @@
 //! reassociation), so a node gives bitwise the same result whether it falls in a block or in
 //! the tail: results do not depend on the node count modulo 4.
 //!
+//! [`AVec`] holds the arrays of these passes in 32-byte aligned storage, [`staggered_stride`]
+//! spreads their starts over the page offsets.
+//!
 //! Why not autovectorization: the passes read and write 20 to 30 arrays, and LLVM gives up on
 //! the run-time alias checks that many pointers need (measured: the fused adjoint pass stayed
 //! scalar). Why not a crate (`wide`, `pulp`): the four operations needed here are 80 lines.
@@ -107,13 +110,61 @@ pub(crate) fn staggered_stride(len: usize) -> usize {
     l8 + (312 + 512 - l8 % 512) % 512
 }
 
-/// `vec![0.0; n]` with the capacity [`staggered_stride`]`(n)`, so that scratch arrays
-/// allocated one after another start at spread page offsets (the allocator usually places
-/// them consecutively; nothing depends on it but the speed).
-pub(crate) fn staggered_vec(n: usize) -> Vec<f64> {
-    let mut v = Vec::with_capacity(staggered_stride(n));
-    v.resize(n, 0.0);
-    v
+/// `f64`s in 32-byte aligned storage, so that four consecutive nodes starting at a multiple of
+/// four are one aligned vector load, never split across two cache lines. Capacity staggered
+/// by [`staggered_stride`] (the allocator usually places consecutive allocations one after the
+/// other, so their starts spread over the page offsets; nothing depends on it but the speed).
+/// Measured (gradient of SPEC §7): 2.84 ms with the scratch arrays 16-byte aligned, 2.77 ms
+/// aligned, states included (their flux part starts at a multiple of four entries).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct AVec {
+    buf: Vec<F64x4>,
+    len: usize,
+}
+
+impl AVec {
+    /// `n` zeros.
+    pub fn zeros(n: usize) -> AVec {
+        let mut buf = Vec::with_capacity(staggered_stride(n) / 4);
+        buf.resize(n.div_ceil(4), F64x4([0.0; 4]));
+        AVec { buf, len: n }
+    }
+
+    /// Append `x` (both lengths multiples of four, so that `x` stays aligned), reserving room
+    /// for `capacity` entries in all on the first call.
+    pub fn extend_aligned(&mut self, x: &AVec, capacity: usize) {
+        assert!(self.len % 4 == 0 && x.len % 4 == 0);
+        if self.len == 0 && self.buf.capacity() < capacity.div_ceil(4) {
+            self.buf = Vec::with_capacity(capacity.div_ceil(4));
+        }
+        self.buf.extend_from_slice(&x.buf[..x.len / 4]);
+        self.len += x.len;
+    }
+
+    /// A copy of `x`.
+    pub fn from_slice(x: &[f64]) -> AVec {
+        let mut v = AVec::zeros(x.len());
+        v.copy_from_slice(x);
+        v
+    }
+}
+
+impl std::ops::Deref for AVec {
+    type Target = [f64];
+    #[inline(always)]
+    fn deref(&self) -> &[f64] {
+        // SAFETY: `F64x4` is `repr(C)` over `[f64; 4]` (size 32, no padding), so the buffer is
+        // `4 buf.len()` contiguous initialized `f64`, and `len <= 4 buf.len()`
+        unsafe { std::slice::from_raw_parts(self.buf.as_ptr() as *const f64, self.len) }
+    }
+}
+
+impl std::ops::DerefMut for AVec {
+    #[inline(always)]
+    fn deref_mut(&mut self) -> &mut [f64] {
+        // SAFETY: as in `deref`, and the borrow of `self` is exclusive
+        unsafe { std::slice::from_raw_parts_mut(self.buf.as_mut_ptr() as *mut f64, self.len) }
+    }
 }
 
 /// Four lanes.
@@ -255,6 +306,21 @@ mod tests {
             starts.push(4096);
             let gap = starts.windows(2).map(|w| w[1] - w[0]).min().unwrap();
             assert!(gap >= 192, "len {len}: gap {gap}");
+        }
+    }
+
+    #[test]
+    fn aligned_vectors_are_aligned_slices() {
+        for n in [0, 1, 5, 8, 129] {
+            let mut v = AVec::zeros(n);
+            assert_eq!(v.len(), n);
+            assert_eq!(v.as_ptr() as usize % 32, 0);
+            for (i, x) in v.iter_mut().enumerate() {
+                *x = i as f64;
+            }
+            let w = AVec::from_slice(&v);
+            assert_eq!(&w[..], &v[..]);
+            assert!(w.iter().enumerate().all(|(i, &x)| x == i as f64));
         }
     }
 

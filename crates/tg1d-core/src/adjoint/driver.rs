@@ -9,7 +9,7 @@ use crate::forward::{step, Setup, Workspace};
 use crate::history::{revolve, slots_for_budget, state_bytes, Action, Schedule};
 use crate::model::Problem;
 use crate::observe::{Misfit, ObsOperator, Observations};
-use crate::simd::staggered_stride;
+use crate::simd::{staggered_stride, AVec};
 use serde::{Deserialize, Serialize};
 
 /// The memory the adjoint uses when no budget is given (2 GiB): every state when they fit,
@@ -43,11 +43,11 @@ pub struct GradientRun {
     op: ObsOperator,
     schedule: Schedule,
     split: usize,
-    /// the snapshots, slot k at `[2 n k, 2 n (k + 1))`, one allocation (grown as slots are
-    /// first filled, which happens in slot order)
-    slots: Vec<f64>,
-    work: Vec<f64>,
-    next: Vec<f64>,
+    /// the snapshots, slot k at `[w k, w (k + 1))` with `w` the state length (see
+    /// [`state_parts`]), one allocation (grown as slots are first filled, in slot order)
+    slots: AVec,
+    work: AVec,
+    next: AVec,
     ws: Workspace,
     ub_final: [[f64; 2]; 2],
     /// the area of the final state (pressure observations at the last step need it)
@@ -56,8 +56,23 @@ pub struct GradientRun {
     problem: Problem,
 }
 
+/// Offset of the flux part of a stored state of n nodes: the area at `[0, n)`, the flux at
+/// `[off, off + n)`, `off` a multiple of four (both parts aligned); the state is `2 off` long.
+fn flux_offset(n: usize) -> usize {
+    n.div_ceil(4) * 4
+}
+
+/// The (area, flux) parts of a state.
+fn state_parts(v: &[f64], n: usize) -> (&[f64], &[f64]) {
+    let off = flux_offset(n);
+    (&v[..n], &v[off..off + n])
+}
+
+/// [`state_parts`], mutable.
 fn split_state(v: &mut [f64], n: usize) -> (&mut [f64], &mut [f64]) {
-    v.split_at_mut(n)
+    let off = flux_offset(n);
+    let (a, q) = v.split_at_mut(off);
+    (&mut a[..n], &mut q[..n])
 }
 
 impl GradientRun {
@@ -100,9 +115,9 @@ impl GradientRun {
             .position(|a| matches!(a, Action::Reverse { .. }))
             .unwrap_or(schedule.actions.len());
         Ok(GradientRun {
-            slots: Vec::new(),
-            work: vec![0.0; 2 * n],
-            next: vec![0.0; 2 * n],
+            slots: AVec::zeros(0),
+            work: AVec::zeros(2 * flux_offset(n)),
+            next: AVec::zeros(2 * flux_offset(n)),
             ws: Workspace::new(n),
             ub_final: [[0.0; 2]; 2],
             final_area: Vec::new(),
@@ -141,10 +156,8 @@ impl GradientRun {
                     self.slots[slot * w..(slot + 1) * w].copy_from_slice(&self.work);
                 } else {
                     // slots are filled in order
-                    if self.slots.capacity() == 0 {
-                        self.slots.reserve_exact(self.schedule.max_slots_used * w);
-                    }
-                    self.slots.extend_from_slice(&self.work);
+                    self.slots
+                        .extend_aligned(&self.work, self.schedule.max_slots_used * w);
                 }
             }
             Action::Restore { slot, .. } => {
@@ -160,13 +173,13 @@ impl GradientRun {
         let n = self.setup.n;
         for k in from..to {
             {
-                let (a, q) = self.work.split_at(n);
+                let (a, q) = state_parts(&self.work, n);
                 let (an, qn) = split_state(&mut self.next, n);
                 step(&self.setup, &mut self.ws, k, a, q, an, qn)?;
             }
             std::mem::swap(&mut self.work, &mut self.next);
             if observe {
-                let (a, q) = self.work.split_at(n);
+                let (a, q) = state_parts(&self.work, n);
                 self.op.accumulate(k + 1, a, q);
             }
         }
@@ -178,10 +191,13 @@ impl GradientRun {
         let n = self.setup.n;
         let ns = self.setup.n_steps;
         self.op.reset();
-        self.work[..n].copy_from_slice(&self.setup.a_init);
-        self.work[n..].copy_from_slice(&self.setup.q_init);
         {
-            let (a, q) = self.work.split_at(n);
+            let (a, q) = split_state(&mut self.work, n);
+            a.copy_from_slice(&self.setup.a_init);
+            q.copy_from_slice(&self.setup.q_init);
+        }
+        {
+            let (a, q) = state_parts(&self.work, n);
             self.setup.check_state(0, a, q)?;
             self.op.accumulate(0, a, q);
         }
@@ -194,7 +210,7 @@ impl GradientRun {
         }
         // the last step, keeping U^{Nt-1} as the working state
         {
-            let (a, q) = self.work.split_at(n);
+            let (a, q) = state_parts(&self.work, n);
             let (an, qn) = split_state(&mut self.next, n);
             step(&self.setup, &mut self.ws, ns - 1, a, q, an, qn)?;
             self.setup.check_state(ns, an, qn)?;
@@ -221,8 +237,8 @@ impl GradientRun {
         // state adjoints: the area part at [0, n), the flux part at [off, off + n), off
         // staggered so that the two parts do not alias modulo 4096 (see simd::staggered_stride)
         let off = staggered_stride(s_n);
-        let mut bar_next = vec![0.0; off + s_n];
-        let mut bar = vec![0.0; off + s_n];
+        let mut bar_next = AVec::zeros(off + s_n);
+        let mut bar = AVec::zeros(off + s_n);
         fn split_bar(v: &mut [f64], off: usize, n: usize) -> (&mut [f64], &mut [f64]) {
             let (x, y) = v.split_at_mut(off);
             (&mut x[..n], y)
@@ -248,7 +264,7 @@ impl GradientRun {
                 Action::Reverse { step: k } => {
                     // (reverse_step writes the adjoint of U^k: no zeroing)
                     {
-                        let (a, q) = self.work.split_at(s_n);
+                        let (a, q) = state_parts(&self.work, s_n);
                         let (anb, qnb) = split_bar(&mut bar_next, off, s_n);
                         let (ab, qb) = split_bar(&mut bar, off, s_n);
                         reverse_step(
@@ -340,9 +356,10 @@ pub fn misfit(problem: &Problem, obs: &Observations) -> Result<Misfit> {
     let s = Setup::new(problem)?;
     let mut op = ObsOperator::new(obs, &s)?;
     let n = s.n;
-    let (mut a, mut q) = (s.a_init.clone(), s.q_init.clone());
+    // aligned storage, as in the gradient's sweeps (see simd::AVec)
+    let (mut a, mut q) = (AVec::from_slice(&s.a_init), AVec::from_slice(&s.q_init));
     s.check_state(0, &a, &q)?;
-    let (mut an, mut qn) = (vec![0.0; n], vec![0.0; n]);
+    let (mut an, mut qn) = (AVec::zeros(n), AVec::zeros(n));
     let mut ws = Workspace::new(n);
     op.accumulate(0, &a, &q);
     for k in 0..s.n_steps {

@@ -4,7 +4,7 @@
 //! [`constants_pullback`] maps them onto `A0, beta0, A0', beta0', beta1` once per sweep.
 
 use crate::forward::NodeConsts;
-use crate::simd::{staggered_vec, Real};
+use crate::simd::{AVec, Real};
 
 /// Adjoints of one node's kernel outputs `(f2, b2, h21, h22, bu21, bu22)` (of four nodes
 /// with `T = F64x4`).
@@ -21,18 +21,18 @@ pub(crate) struct KernelBar<T = f64> {
 /// Accumulated adjoints of the per-node constants (and of the scalars used directly).
 #[derive(Clone, Debug)]
 pub(crate) struct ConstBar {
-    pub k: Vec<f64>,
-    pub g: Vec<f64>,
-    pub ca: Vec<f64>,
-    pub cb: Vec<f64>,
-    pub e1: Vec<f64>,
-    pub inv_a0: Vec<f64>,
+    pub k: AVec,
+    pub g: AVec,
+    pub ca: AVec,
+    pub cb: AVec,
+    pub e1: AVec,
+    pub inv_a0: AVec,
     /// per-node parts of the scalars' adjoints (alpha, Kr, the direct beta1 part), summed
     /// once per sweep by [`ConstBar::sum_nodes`] so that the per-step pass has no reduction
     /// and vectorizes
-    pub node_alpha: Vec<f64>,
-    pub node_kr: Vec<f64>,
-    pub node_beta1: Vec<f64>,
+    pub node_alpha: AVec,
+    pub node_kr: AVec,
+    pub node_beta1: AVec,
     /// direct part of d/dbeta1 through `p = r^beta1`
     pub beta1: f64,
     pub alpha: f64,
@@ -41,7 +41,7 @@ pub(crate) struct ConstBar {
 
 impl ConstBar {
     pub fn new(n: usize) -> ConstBar {
-        let z = || staggered_vec(n);
+        let z = || AVec::zeros(n);
         ConstBar {
             k: z(),
             g: z(),

@@ -6,7 +6,7 @@ use crate::forward::{
     boundary_system, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcKind, Setup, Side,
     Workspace,
 };
-use crate::simd::{blocks, staggered_vec, Real};
+use crate::simd::{blocks, AVec, Real};
 use crate::wall_law::{self, characteristics_vjp, NIN};
 use nalgebra::Vector2;
 
@@ -74,8 +74,8 @@ impl GradAcc {
 #[derive(Clone, Debug)]
 pub(crate) struct AdjWorkspace {
     pub fwd: Workspace,
-    ga: Vec<f64>,
-    gq: Vec<f64>,
+    ga: AVec,
+    gq: AVec,
     eb: ElemBars,
 }
 
@@ -83,8 +83,8 @@ impl AdjWorkspace {
     pub fn new(n: usize) -> AdjWorkspace {
         AdjWorkspace {
             fwd: Workspace::new(n),
-            ga: staggered_vec(n),
-            gq: staggered_vec(n),
+            ga: AVec::zeros(n),
+            gq: AVec::zeros(n),
             eb: ElemBars::new(n),
         }
     }
@@ -305,13 +305,13 @@ const PAD: usize = 4;
 #[derive(Clone, Debug)]
 pub(crate) struct ElemBars {
     /// `da_l, dq_l, f2_l, b2_l, da_r, dq_r, f2_r, b2_r, h21, h22, bu21, bu22`
-    bars: [Vec<f64>; 12],
+    bars: [AVec; 12],
 }
 
 impl ElemBars {
     fn new(n: usize) -> ElemBars {
         ElemBars {
-            bars: std::array::from_fn(|_| staggered_vec(n + PAD)),
+            bars: std::array::from_fn(|_| AVec::zeros(n + PAD)),
         }
     }
 }

@@ -6,7 +6,7 @@ pub mod tridiag;
 
 use crate::error::{Result, Tg1dError};
 use crate::model::{Condition, Problem};
-use crate::simd::{blocks, staggered_vec, Real};
+use crate::simd::{blocks, AVec, Real};
 use crate::wall_law::{self, characteristics, kernel, Characteristics, NodeInput, Scalars};
 use nalgebra::{Matrix2, Vector2};
 pub use tridiag::MassFactor;
@@ -128,12 +128,12 @@ impl BcData {
 pub struct Setup {
     pub(crate) n: usize,
     pub(crate) z: Vec<f64>,
-    pub(crate) h: Vec<f64>,
+    pub(crate) h: AVec,
     /// `1 / h`
-    pub(crate) ih: Vec<f64>,
+    pub(crate) ih: AVec,
     /// `h / 3` and `h / 6` (the mass matrix entries of an element)
-    pub(crate) h3: Vec<f64>,
-    pub(crate) h6: Vec<f64>,
+    pub(crate) h3: AVec,
+    pub(crate) h6: AVec,
     pub(crate) a0: Vec<f64>,
     pub(crate) b0: Vec<f64>,
     pub(crate) da0: Vec<f64>,
@@ -166,12 +166,12 @@ pub struct Setup {
 /// `cb = -(G/A0) A0'`, `e1 = beta0'/rho` (SPEC §1 rearranged).
 #[derive(Clone, Debug)]
 pub(crate) struct NodeConsts {
-    pub(crate) inv_a0: Vec<f64>,
-    pub(crate) k: Vec<f64>,
-    pub(crate) g: Vec<f64>,
-    pub(crate) ca: Vec<f64>,
-    pub(crate) cb: Vec<f64>,
-    pub(crate) e1: Vec<f64>,
+    pub(crate) inv_a0: AVec,
+    pub(crate) k: AVec,
+    pub(crate) g: AVec,
+    pub(crate) ca: AVec,
+    pub(crate) cb: AVec,
+    pub(crate) e1: AVec,
 }
 
 impl NodeConsts {
@@ -185,12 +185,12 @@ impl NodeConsts {
         let n = a0.len();
         let irho = 1.0 / sc.rho;
         let mut c = NodeConsts {
-            inv_a0: staggered_vec(n),
-            k: staggered_vec(n),
-            g: staggered_vec(n),
-            ca: staggered_vec(n),
-            cb: staggered_vec(n),
-            e1: staggered_vec(n),
+            inv_a0: AVec::zeros(n),
+            k: AVec::zeros(n),
+            g: AVec::zeros(n),
+            ca: AVec::zeros(n),
+            cb: AVec::zeros(n),
+            e1: AVec::zeros(n),
         };
         for i in 0..n {
             let k = b0[i] * sc.beta1 * a0[i] * irho / (sc.beta1 + 1.0);
@@ -254,10 +254,10 @@ impl Setup {
             n,
             z: mesh.z().to_vec(),
             mass: MassFactor::new(&h),
-            ih: h.iter().map(|h| 1.0 / h).collect(),
-            h3: h.iter().map(|h| h / 3.0).collect(),
-            h6: h.iter().map(|h| h / 6.0).collect(),
-            h,
+            ih: AVec::from_slice(&h.iter().map(|h| 1.0 / h).collect::<Vec<_>>()),
+            h3: AVec::from_slice(&h.iter().map(|h| h / 3.0).collect::<Vec<_>>()),
+            h6: AVec::from_slice(&h.iter().map(|h| h / 6.0).collect::<Vec<_>>()),
+            h: AVec::from_slice(&h),
             a0: v.a0.clone(),
             b0: v.beta0.clone(),
             da0,
@@ -439,23 +439,23 @@ fn state_ok(lim: f64, alpha: f64, a: f64, q: f64, u: f64, h21: f64) -> bool {
 /// Scratch arrays of the stepper (allocated once per run, never in the time loop).
 #[derive(Clone, Debug)]
 pub struct Workspace {
-    pub(crate) f2: Vec<f64>,
-    pub(crate) b2: Vec<f64>,
-    pub(crate) h21: Vec<f64>,
-    pub(crate) h22: Vec<f64>,
-    pub(crate) bu21: Vec<f64>,
-    pub(crate) bu22: Vec<f64>,
-    pub(crate) ra: Vec<f64>,
-    pub(crate) rq: Vec<f64>,
+    pub(crate) f2: AVec,
+    pub(crate) b2: AVec,
+    pub(crate) h21: AVec,
+    pub(crate) h22: AVec,
+    pub(crate) bu21: AVec,
+    pub(crate) bu22: AVec,
+    pub(crate) ra: AVec,
+    pub(crate) rq: AVec,
     /// `1/A` and `r^beta1` (kept by [`kernel_pass_keep`] only)
-    pub(crate) ia: Vec<f64>,
-    pub(crate) p: Vec<f64>,
+    pub(crate) ia: AVec,
+    pub(crate) p: AVec,
 }
 
 impl Workspace {
     /// Scratch for `n` nodes.
     pub fn new(n: usize) -> Workspace {
-        let z = || staggered_vec(n);
+        let z = || AVec::zeros(n);
         Workspace {
             f2: z(),
             b2: z(),
@@ -1004,9 +1004,10 @@ pub fn simulate_setup(s: &Setup, every: usize) -> Result<Trajectory> {
         flux: Vec::with_capacity(n_keep * n),
         n_nodes: n,
     };
-    let (mut a, mut q) = (s.a_init.clone(), s.q_init.clone());
+    // aligned storage, as in the gradient's sweeps (see simd::AVec)
+    let (mut a, mut q) = (AVec::from_slice(&s.a_init), AVec::from_slice(&s.q_init));
     s.check_state(0, &a, &q)?;
-    let (mut an, mut qn) = (vec![0.0; n], vec![0.0; n]);
+    let (mut an, mut qn) = (AVec::zeros(n), AVec::zeros(n));
     let mut ws = Workspace::new(n);
     let keep = |k: usize, a: &[f64], q: &[f64], tr: &mut Trajectory| {
         tr.t.push(k as f64 * s.dt);

@@ -5,9 +5,10 @@ pub mod schedule;
 
 pub use schedule::{revolve, Action, Schedule};
 
-/// Bytes of one stored state of `n_nodes` nodes (area and flux, f64).
+/// Bytes of one stored state of `n_nodes` nodes (area and flux, f64; each part starts at a
+/// multiple of four entries, so that both are aligned for the vector passes).
 pub fn state_bytes(n_nodes: usize) -> usize {
-    2 * n_nodes * std::mem::size_of::<f64>()
+    2 * n_nodes.div_ceil(4) * 4 * std::mem::size_of::<f64>()
 }
 
 /// Snapshot slots that fit in `budget` bytes for `n_steps` steps of `n_nodes` nodes, or all
