@@ -225,6 +225,33 @@ impl Tikhonov {
     }
 }
 
+/// The objective at a point without keeping its run (no history): what the global scan needs,
+/// and nothing a thread could not share. The same value as `Objective::evaluate` (the same
+/// forward sweep, the same regularization).
+struct ValueOnly<'a> {
+    base: &'a Problem,
+    obs: &'a Observations,
+    set: &'a ParamSet,
+    tik: Option<&'a Tikhonov>,
+    lo: &'a [f64],
+    hi: &'a [f64],
+}
+
+impl ValueOnly<'_> {
+    fn value(&self, theta: &[f64]) -> Result<f64> {
+        let theta: Vec<f64> = theta
+            .iter()
+            .enumerate()
+            .map(|(i, t)| t.clamp(self.lo[i], self.hi[i]))
+            .collect();
+        let p = self.set.apply(self.base, &theta)?;
+        let m = crate::adjoint::misfit(&p, self.obs)?;
+        let mut dummy = vec![0.0; theta.len()];
+        let r = self.tik.map_or(0.0, |t| t.value_grad(&theta, &mut dummy));
+        Ok(m.j + r)
+    }
+}
+
 /// The last evaluation: the scaled point, its problem, its forward run, its misfit.
 type Cached = (Vec<f64>, Problem, GradientRun, Misfit);
 
@@ -547,12 +574,10 @@ pub fn estimate(
                 .collect()
         };
         let axes: Vec<Vec<f64>> = (0..n).map(grid).collect();
-        let mut best = (f64::INFINITY, y_start.clone());
-        if let Ok(f) = obj.evaluate(&y_start) {
-            best = (f, y_start.clone());
-        }
-        n_scan += 1;
         let total = axes.iter().map(|a| a.len()).product::<usize>();
+        // the start, then the grid points; forward runs only (no history), on all cores; the
+        // first of the lowest values wins, in this order (the same choice as one by one)
+        let mut ys = vec![y_start.clone()];
         for idx in 0..total {
             let mut theta = Vec::with_capacity(n);
             let mut r = idx;
@@ -560,9 +585,25 @@ pub fn estimate(
                 theta.push(a[r % a.len()]);
                 r /= a.len();
             }
-            let y = scaling.y(&theta);
-            n_scan += 1;
-            if let Ok(f) = obj.evaluate(&y) {
+            ys.push(scaling.y(&theta));
+        }
+        let values: Vec<Result<f64>> = {
+            use rayon::prelude::*;
+            let v = ValueOnly {
+                base: obj.base,
+                obs: obj.obs,
+                set: obj.set,
+                tik: obj.tik.as_ref(),
+                lo: obj.lo,
+                hi: obj.hi,
+            };
+            let sc = obj.scaling;
+            ys.par_iter().map(|y| v.value(&sc.theta(y))).collect()
+        };
+        n_scan += ys.len() as u64;
+        let mut best = (f64::INFINITY, y_start.clone());
+        for (y, v) in ys.into_iter().zip(values) {
+            if let Ok(f) = v {
                 if f < best.0 {
                     best = (f, y);
                 }
