@@ -21,7 +21,8 @@ pub struct BatchItem {
     pub x0: Option<Vec<f64>>,
 }
 
-/// Run every item, on `threads` threads (None: all cores; 1: serial, in order).
+/// Run every item, on `threads` threads (None: all cores; 1: serial, in order: the global
+/// scan of each estimation, which otherwise runs its forward runs on all cores, too).
 pub fn estimate_batch(
     items: &[BatchItem],
     opts: &EstimateOptions,
@@ -30,7 +31,10 @@ pub fn estimate_batch(
     let run =
         |it: &BatchItem| estimate(&it.problem, &it.obs, &it.bounds, it.x0.clone(), opts, None);
     match threads {
-        Some(1) => items.iter().map(run).collect(),
+        Some(1) => match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+            Ok(pool) => pool.install(|| items.iter().map(run).collect()),
+            Err(_) => items.iter().map(run).collect(),
+        },
         Some(t) => match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
             Ok(pool) => pool.install(|| items.par_iter().map(run).collect()),
             Err(_) => items.iter().map(run).collect(),
