@@ -84,20 +84,30 @@ const CASES: [(f64, Ends); 6] = [
     (0.57, Ends::FluxWindkessel),
 ];
 
+/// `(dJ.d by the tangent-linear model, dJ.d by the adjoint gradient g, their relative
+/// difference)` along the random direction of `seed`.
+fn tangent_and_adjoint(
+    p: &Problem,
+    obs: &tg1d_core::observe::Observations,
+    g: &InputVector,
+    seed: u64,
+) -> (f64, f64, f64) {
+    let d = random_direction(p, seed);
+    let tl = tangent(p, obs, &d).unwrap().dj;
+    let ad = g.dot(&d);
+    (tl, ad, (tl - ad).abs() / tl.abs().max(ad.abs()))
+}
+
 #[test]
 fn dot_product_tangent_linear_against_adjoint() {
     for (beta1, ends) in CASES {
         let p = small_problem(beta1, ends, 150);
         let obs = small_observations(&p);
-        let (_, g, _) = gradient(&p, &obs, None).unwrap();
+        let g = gradient(&p, &obs, None).unwrap().1;
         for seed in 1..4 {
-            let d = random_direction(&p, seed);
-            let tl = tangent(&p, &obs, &d).unwrap();
-            let ad = g.dot(&d);
-            let rel = (tl.dj - ad).abs() / tl.dj.abs().max(ad.abs());
+            let (tl, ad, rel) = tangent_and_adjoint(&p, &obs, &g, seed);
             println!(
-                "beta1={beta1} {ends:?} seed {seed}: TL {:.16e} adjoint {:.16e} rel {rel:.2e}",
-                tl.dj, ad
+                "beta1={beta1} {ends:?} seed {seed}: TL {tl:.16e} adjoint {ad:.16e} rel {rel:.2e}"
             );
             assert!(rel <= 1e-12, "dot-product test failed: rel {rel:e}");
         }
@@ -113,16 +123,12 @@ fn dot_product_for_every_block_remainder() {
         for (beta1, ends) in [(0.5, Ends::FluxPressure), (0.6, Ends::AreaFlux)] {
             let p = small_problem_n(beta1, ends, 60, n_el);
             let obs = small_observations(&p);
-            let (_, g, _) = gradient(&p, &obs, None).unwrap();
+            let g = gradient(&p, &obs, None).unwrap().1;
             for seed in 1..3 {
-                let d = random_direction(&p, seed);
-                let tl = tangent(&p, &obs, &d).unwrap();
-                let ad = g.dot(&d);
-                let rel = (tl.dj - ad).abs() / tl.dj.abs().max(ad.abs());
+                let (tl, ad, rel) = tangent_and_adjoint(&p, &obs, &g, seed);
                 assert!(
                     rel <= 1e-12,
-                    "{n_el} elements, beta1={beta1} {ends:?} seed {seed}: TL {:e} adjoint {ad:e} rel {rel:e}",
-                    tl.dj
+                    "{n_el} elements, beta1={beta1} {ends:?} seed {seed}: TL {tl:e} adjoint {ad:e} rel {rel:e}"
                 );
             }
         }

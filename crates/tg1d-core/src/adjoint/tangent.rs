@@ -204,9 +204,7 @@ fn tangent_step(
             v1,
             v2,
             zfac,
-        } = element(
-            e, s.h[e], s.ih[e], dt, q, &ws.f2, &ws.b2, &ws.h21, &ws.h22, &ws.bu21, &ws.bu22,
-        );
+        } = element(e, s.h[e], s.ih[e], dt, q, &ws.kernel_view(nn));
         let (h3, h6) = (h / 3.0, h / 6.0);
         let dhe21 = 0.5 * (dws.h21[ia] + dws.h21[ib]);
         let dhe22 = 0.5 * (dws.h22[ia] + dws.h22[ib]);

@@ -471,6 +471,32 @@ impl Workspace {
     }
 }
 
+/// The kernel outputs of one state, every array cut to the node count (so that the passes
+/// that read them see their lengths).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KernelView<'a> {
+    pub f2: &'a [f64],
+    pub b2: &'a [f64],
+    pub h21: &'a [f64],
+    pub h22: &'a [f64],
+    pub bu21: &'a [f64],
+    pub bu22: &'a [f64],
+}
+
+impl Workspace {
+    /// The kernel outputs of the first `n` nodes.
+    pub(crate) fn kernel_view(&self, n: usize) -> KernelView<'_> {
+        KernelView {
+            f2: &self.f2[..n],
+            b2: &self.b2[..n],
+            h21: &self.h21[..n],
+            h22: &self.h22[..n],
+            bu21: &self.bu21[..n],
+            bu22: &self.bu22[..n],
+        }
+    }
+}
+
 /// The 2x2 boundary system `Theta U_b^{n+1} = T` of one end (SPEC §4, paper eq. 19).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BoundarySystem {
@@ -776,32 +802,26 @@ pub(crate) struct Element<T> {
     pub zfac: T,
 }
 
-/// [`Element`] of element e (nodes e, e+1) from the kernel values and the fluxes `q`; with
-/// `T = F64x4`, of elements `e..e+4`.
+/// [`Element`] of element e (nodes e, e+1) from the kernel values `k` and the fluxes `q`;
+/// with `T = F64x4`, of elements `e..e+4`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn element<T: Real>(
     e: usize,
     h: T,
     ih: T,
     dt: f64,
     q: &[f64],
-    f2: &[f64],
-    b2: &[f64],
-    h21: &[f64],
-    h22: &[f64],
-    bu21: &[f64],
-    bu22: &[f64],
+    k: &KernelView,
 ) -> Element<T> {
     let (ia, ib) = (e, e + 1);
     let half = T::splat(0.5);
     let ld = T::load;
-    let he21 = half * (ld(h21, ia) + ld(h21, ib));
-    let he22 = half * (ld(h22, ia) + ld(h22, ib));
-    let be21 = half * (ld(bu21, ia) + ld(bu21, ib));
-    let be22 = half * (ld(bu22, ia) + ld(bu22, ib));
+    let he21 = half * (ld(k.h21, ia) + ld(k.h21, ib));
+    let he22 = half * (ld(k.h22, ia) + ld(k.h22, ib));
+    let be21 = half * (ld(k.bu21, ia) + ld(k.bu21, ib));
+    let be22 = half * (ld(k.bu22, ia) + ld(k.bu22, ib));
     let dq = ld(q, ib) - ld(q, ia);
-    let df2 = ld(f2, ib) - ld(f2, ia);
+    let df2 = ld(k.f2, ib) - ld(k.f2, ia);
     Element {
         h,
         ih,
@@ -812,7 +832,7 @@ pub(crate) fn element<T: Real>(
         dq,
         df2,
         v1: dq * ih,
-        v2: half * (ld(b2, ia) + ld(b2, ib)) + df2 * ih,
+        v2: half * (ld(k.b2, ia) + ld(k.b2, ib)) + df2 * ih,
         zfac: T::splat(-dt) + T::splat(0.5 * dt * dt) * be22,
     }
 }
@@ -834,21 +854,37 @@ pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) 
     let dt = s.dt;
     // every array sliced to the node count once: no bounds checks in the loop
     let (a, q) = (&a[..n], &q[..n]);
-    let (h21, h22, bu21, bu22, f2, b2) = (
-        &ws.h21[..n],
-        &ws.h22[..n],
-        &ws.bu21[..n],
-        &ws.bu22[..n],
-        &ws.f2[..n],
-        &ws.b2[..n],
-    );
-    let (ra, rq) = (&mut ws.ra[..n], &mut ws.rq[..n]);
-    let (hs, ihs, h3s, h6s) = (&s.h[..m], &s.ih[..m], &s.h3[..m], &s.h6[..m]);
+    let Workspace {
+        f2,
+        b2,
+        h21,
+        h22,
+        bu21,
+        bu22,
+        ra,
+        rq,
+        ..
+    } = ws;
+    let k = KernelView {
+        f2: &f2[..n],
+        b2: &b2[..n],
+        h21: &h21[..n],
+        h22: &h22[..n],
+        bu21: &bu21[..n],
+        bu22: &bu22[..n],
+    };
+    let (ra, rq) = (&mut ra[..n], &mut rq[..n]);
+    let g = ElemGeom {
+        dt,
+        h: &s.h[..m],
+        ih: &s.ih[..m],
+        h3: &s.h3[..m],
+        h6: &s.h6[..m],
+    };
     // the right-node parts of the previous element
     let (mut ca, mut cq) = (0.0, 0.0);
     blocks!(m, |e, T| {
-        let [la, lq, rqa, rqq] =
-            element_rows::<T>(e, hs, ihs, h3s, h6s, dt, a, q, f2, b2, h21, h22, bu21, bu22);
+        let [la, lq, rqa, rqq] = element_rows::<T>(e, &g, a, q, &k);
         (rqa.shift_in(ca) + la).store(ra, e);
         (rqq.shift_in(cq) + lq).store(rq, e);
         ca = rqa.last();
@@ -858,26 +894,21 @@ pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) 
     rq[m] = cq;
 }
 
+/// The element sizes and the time step, every array cut to the element count.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ElemGeom<'a> {
+    pub dt: f64,
+    pub h: &'a [f64],
+    pub ih: &'a [f64],
+    pub h3: &'a [f64],
+    pub h6: &'a [f64],
+}
+
 /// The parts of the right-hand side of element e: `[row a (A, Q), row b (A, Q)]`
 /// (see [`assemble_rhs`]); of elements `e..e+4` with `T = F64x4`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn element_rows<T: Real>(
-    e: usize,
-    hs: &[f64],
-    ihs: &[f64],
-    h3s: &[f64],
-    h6s: &[f64],
-    dt: f64,
-    a: &[f64],
-    q: &[f64],
-    f2: &[f64],
-    b2: &[f64],
-    h21: &[f64],
-    h22: &[f64],
-    bu21: &[f64],
-    bu22: &[f64],
-) -> [T; 4] {
+fn element_rows<T: Real>(e: usize, g: &ElemGeom, a: &[f64], q: &[f64], k: &KernelView) -> [T; 4] {
+    let dt = g.dt;
     let sp = T::splat;
     let (hdt2, qdt2, hdt) = (sp(0.5 * dt * dt), sp(0.25 * dt * dt), sp(0.5 * dt));
     let (ia, ib) = (e, e + 1);
@@ -892,32 +923,20 @@ fn element_rows<T: Real>(
         v2,
         zfac,
         ..
-    } = element(
-        e,
-        T::load(hs, e),
-        T::load(ihs, e),
-        dt,
-        q,
-        f2,
-        b2,
-        h21,
-        h22,
-        bu21,
-        bu22,
-    );
+    } = element(e, T::load(g.h, e), T::load(g.ih, e), dt, q, k);
     let ld = T::load;
     let (qa, qb, aa, ab) = (ld(q, ia), ld(q, ib), ld(a, ia), ld(a, ib));
     let w1 = hdt2 * v2;
     let w2 = hdt2 * (he21 * v1 + he22 * v2);
     let x2 = qdt2 * (be21 * dq + be22 * df2);
-    let za2 = qa + zfac * ld(b2, ia);
-    let zb2 = qb + zfac * ld(b2, ib);
-    let (h3, h6) = (ld(h3s, e), ld(h6s, e));
+    let za2 = qa + zfac * ld(k.b2, ia);
+    let zb2 = qb + zfac * ld(k.b2, ib);
+    let (h3, h6) = (ld(g.h3, e), ld(g.h6, e));
     [
         -hdt * qb + w1 + h3 * aa + h6 * ab,
-        -hdt * ld(f2, ib) + w2 + x2 + h3 * za2 + h6 * zb2,
+        -hdt * ld(k.f2, ib) + w2 + x2 + h3 * za2 + h6 * zb2,
         hdt * qa - w1 + h6 * aa + h3 * ab,
-        hdt * ld(f2, ia) - w2 + x2 + h6 * za2 + h3 * zb2,
+        hdt * ld(k.f2, ia) - w2 + x2 + h6 * za2 + h3 * zb2,
     ]
 }
 

@@ -239,17 +239,27 @@ struct ValueOnly<'a> {
 
 impl ValueOnly<'_> {
     fn value(&self, theta: &[f64]) -> Result<f64> {
-        let theta: Vec<f64> = theta
-            .iter()
-            .enumerate()
-            .map(|(i, t)| t.clamp(self.lo[i], self.hi[i]))
-            .collect();
+        let theta = clamped(theta, self.lo, self.hi);
         let p = self.set.apply(self.base, &theta)?;
         let m = crate::adjoint::misfit(&p, self.obs)?;
-        let mut dummy = vec![0.0; theta.len()];
-        let r = self.tik.map_or(0.0, |t| t.value_grad(&theta, &mut dummy));
-        Ok(m.j + r)
+        Ok(m.j + regularization(self.tik, &theta))
     }
+}
+
+/// `theta` clamped to `[lo, hi]` (points are projected by the solver; this guards against
+/// round-off at the bounds).
+fn clamped(theta: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    theta
+        .iter()
+        .enumerate()
+        .map(|(i, t)| t.clamp(lo[i], hi[i]))
+        .collect()
+}
+
+/// The Tikhonov term at `theta` (0 without one).
+fn regularization(tik: Option<&Tikhonov>, theta: &[f64]) -> f64 {
+    let mut dummy = vec![0.0; theta.len()];
+    tik.map_or(0.0, |t| t.value_grad(theta, &mut dummy))
 }
 
 /// The last evaluation: the scaled point, its problem, its forward run, its misfit.
@@ -282,22 +292,11 @@ impl Objective<'_> {
         {
             self.outside.set(self.outside.get() + 1);
         }
-        let theta = self.scaling.theta(y);
-        // points are projected by the solver; guard against round-off at the bounds
-        let theta: Vec<f64> = theta
-            .iter()
-            .enumerate()
-            .map(|(i, t)| t.clamp(self.lo[i], self.hi[i]))
-            .collect();
+        let theta = clamped(&self.scaling.theta(y), self.lo, self.hi);
         let p = self.set.apply(self.base, &theta)?;
         let mut run = GradientRun::new(&p, self.obs, self.budget)?;
         let m = run.forward()?;
-        let mut dummy = vec![0.0; theta.len()];
-        let r = self
-            .tik
-            .as_ref()
-            .map_or(0.0, |t| t.value_grad(&theta, &mut dummy));
-        let f = m.j + r;
+        let f = m.j + regularization(self.tik.as_ref(), &theta);
         *self.cache.borrow_mut() = Some((y.to_vec(), p, run, m));
         Ok(f)
     }
