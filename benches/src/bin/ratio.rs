@@ -5,6 +5,7 @@
 //!     cargo run --release -p tg1d-benches --bin ratio [-- REPS]
 
 use std::hint::black_box;
+use std::io::Write;
 use std::time::Instant;
 use tg1d_benches::{spec7, truth, tube, tube_obs};
 use tg1d_core::adjoint::{gradient, misfit};
@@ -30,7 +31,9 @@ fn measure(name: &str, p: &Problem, o: &Observations, reps: usize) {
         tg = tg.min(time(&grad));
     }
     let node_steps = (p.vessel.mesh.n_nodes() * p.n_steps) as f64;
-    println!(
+    // (a closed pipe, as with `| head`, ends the output quietly)
+    let _ = writeln!(
+        std::io::stdout(),
         "{name:<28} forward {:8.3} ms ({:6.1} M node-steps/s)   gradient {:8.3} ms = {:.2} forwards",
         tf * 1e3,
         node_steps / tf * 1e-6,
