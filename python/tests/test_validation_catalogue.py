@@ -335,7 +335,7 @@ def test_a6_the_default_budget_applies_when_none_is_given():
     assert p.memory_budget is None
     obs = tg1d.Observations(z=[0.5], t=[0.0], area=[[A0]])
     with raises(tg1d.InputError, "memory_budget", r"2147483648 bytes \(the default budget\) cannot hold",
-                "give at least 2160000240 bytes"):
+                "give at least 2160000320 bytes"):
         p.gradient(obs, wrt=["beta"])
 
 
