@@ -48,6 +48,9 @@ pub struct GradientRun {
     slots: AVec,
     work: AVec,
     next: AVec,
+    /// `Some(k)`: the working state is the content of slot k (restored, or stepped into it,
+    /// without a copy), `work` is stale
+    cur: Option<usize>,
     ws: Workspace,
     ub_final: [[f64; 2]; 2],
     /// the area of the final state (pressure observations at the last step need it)
@@ -116,6 +119,7 @@ impl GradientRun {
             .unwrap_or(schedule.actions.len());
         Ok(GradientRun {
             slots: AVec::zeros(0),
+            cur: None,
             work: AVec::zeros(2 * flux_offset(n)),
             next: AVec::zeros(2 * flux_offset(n)),
             ws: Workspace::new(n),
@@ -148,40 +152,83 @@ impl GradientRun {
         self.schedule.actions.capacity() * std::mem::size_of::<Action>()
     }
 
+    /// The snapshot buffer, every slot the schedule uses (pages zeroed by the system as they are
+    /// first written: no pass over the memory).
+    fn ensure_slots(&mut self) {
+        let need = self.schedule.max_slots_used * self.work.len();
+        if self.slots.len() < need {
+            self.slots = AVec::zeros_lazy(need);
+        }
+    }
+
     fn apply_storage(&mut self, act: Action) {
+        let w = self.work.len();
         match act {
             Action::Store { slot, .. } => {
-                let w = self.work.len();
-                if (slot + 1) * w <= self.slots.len() {
-                    self.slots[slot * w..(slot + 1) * w].copy_from_slice(&self.work);
-                } else {
-                    // slots are filled in order
-                    self.slots
-                        .extend_aligned(&self.work, self.schedule.max_slots_used * w);
+                self.ensure_slots();
+                match self.cur {
+                    None => self.slots[slot * w..(slot + 1) * w].copy_from_slice(&self.work),
+                    Some(c) if c != slot => self.slots.copy_within(c * w..(c + 1) * w, slot * w),
+                    Some(_) => {}
                 }
             }
-            Action::Restore { slot, .. } => {
-                let w = self.work.len();
-                self.work
-                    .copy_from_slice(&self.slots[slot * w..(slot + 1) * w]);
-            }
+            // no copy: the next step or reversal reads the slot
+            Action::Restore { slot, .. } => self.cur = Some(slot),
             _ => {}
         }
     }
 
-    fn advance(&mut self, from: usize, to: usize, observe: bool) -> Result<()> {
+    /// Step k from the working state into `next` (which becomes the working state), or into
+    /// slot `into` (the working state then lives there); observe `U^{k+1}` if asked.
+    fn step_once(&mut self, k: usize, into: Option<usize>, observe: bool) -> Result<()> {
         let n = self.setup.n;
-        for k in from..to {
-            {
+        let w = self.work.len();
+        match (self.cur, into) {
+            (None, None) => {
                 let (a, q) = state_parts(&self.work, n);
                 let (an, qn) = split_state(&mut self.next, n);
                 step(&self.setup, &mut self.ws, k, a, q, an, qn)?;
+                std::mem::swap(&mut self.work, &mut self.next);
             }
-            std::mem::swap(&mut self.work, &mut self.next);
-            if observe {
+            (Some(c), None) => {
+                let (a, q) = state_parts(&self.slots[c * w..(c + 1) * w], n);
+                let (an, qn) = split_state(&mut self.work, n);
+                step(&self.setup, &mut self.ws, k, a, q, an, qn)?;
+                self.cur = None;
+            }
+            (None, Some(d)) => {
                 let (a, q) = state_parts(&self.work, n);
-                self.op.accumulate(k + 1, a, q);
+                let (an, qn) = split_state(&mut self.slots[d * w..(d + 1) * w], n);
+                step(&self.setup, &mut self.ws, k, a, q, an, qn)?;
+                self.cur = Some(d);
             }
+            (Some(c), Some(d)) => {
+                let (lo, hi) = self.slots.split_at_mut(c.max(d) * w);
+                let (src, dst): (&[f64], &mut [f64]) = if c < d {
+                    (&lo[c * w..(c + 1) * w], &mut hi[..w])
+                } else {
+                    (&hi[..w], &mut lo[d * w..(d + 1) * w])
+                };
+                let (a, q) = state_parts(src, n);
+                let (an, qn) = split_state(dst, n);
+                step(&self.setup, &mut self.ws, k, a, q, an, qn)?;
+                self.cur = Some(d);
+            }
+        }
+        if observe {
+            let st = match self.cur {
+                Some(c) => &self.slots[c * w..(c + 1) * w],
+                None => &self.work[..],
+            };
+            let (a, q) = state_parts(st, n);
+            self.op.accumulate(k + 1, a, q);
+        }
+        Ok(())
+    }
+
+    fn advance(&mut self, from: usize, to: usize, observe: bool) -> Result<()> {
+        for k in from..to {
+            self.step_once(k, None, observe)?;
         }
         Ok(())
     }
@@ -201,16 +248,37 @@ impl GradientRun {
             self.setup.check_state(0, a, q)?;
             self.op.accumulate(0, a, q);
         }
-        for idx in 0..self.split {
+        self.cur = None;
+        self.ensure_slots();
+        let mut idx = 0;
+        while idx < self.split {
             let act = self.schedule.actions[idx];
             match act {
-                Action::Advance { from, to } => self.advance(from, to, true)?,
+                Action::Advance { from, to } => {
+                    // a step whose result is stored next goes straight into its slot
+                    match self.schedule.actions.get(idx + 1) {
+                        Some(&Action::Store { slot, step })
+                            if step == to && self.cur != Some(slot) =>
+                        {
+                            self.advance(from, to - 1, true)?;
+                            self.step_once(to - 1, Some(slot), true)?;
+                            idx += 1;
+                        }
+                        _ => self.advance(from, to, true)?,
+                    }
+                }
                 _ => self.apply_storage(act),
             }
+            idx += 1;
         }
-        // the last step, keeping U^{Nt-1} as the working state
+        // the last step, into `next`, keeping U^{Nt-1} as the working state
         {
-            let (a, q) = state_parts(&self.work, n);
+            let w = self.work.len();
+            let st = match self.cur {
+                Some(c) => &self.slots[c * w..(c + 1) * w],
+                None => &self.work[..],
+            };
+            let (a, q) = state_parts(st, n);
             let (an, qn) = split_state(&mut self.next, n);
             step(&self.setup, &mut self.ws, ns - 1, a, q, an, qn)?;
             self.setup.check_state(ns, an, qn)?;
@@ -264,7 +332,12 @@ impl GradientRun {
                 Action::Reverse { step: k } => {
                     // (reverse_step writes the adjoint of U^k: no zeroing)
                     {
-                        let (a, q) = state_parts(&self.work, s_n);
+                        let w = self.work.len();
+                        let st = match self.cur {
+                            Some(c) => &self.slots[c * w..(c + 1) * w],
+                            None => &self.work[..],
+                        };
+                        let (a, q) = state_parts(st, s_n);
                         let (anb, qnb) = split_bar(&mut bar_next, off, s_n);
                         let (ab, qb) = split_bar(&mut bar, off, s_n);
                         reverse_step(
