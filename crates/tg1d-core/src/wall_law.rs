@@ -291,6 +291,31 @@ pub struct Characteristics {
 /// Eigenvalues of H and the quasi-linear source S at one node.
 #[inline]
 pub fn characteristics(x: &NodeInput, s: &Scalars) -> Characteristics {
+    let c = char_parts(x, s);
+    Characteristics {
+        lambda1: s.alpha * c.u + c.sq,
+        lambda2: s.alpha * c.u - c.sq,
+        s2: s.kr * c.u - c.g * x.da0 + x.a * (c.p - 1.0) * c.irho * x.db0,
+    }
+}
+
+/// The intermediate values of [`characteristics`]: `ia = 1/A`, `u = Q/A`, `r = A/A0`,
+/// `p = r^beta1`, `irho = 1/rho`, `c2 = beta0 beta1 p / rho`, `sq = sqrt(c2 + alpha (alpha-1) u^2)`,
+/// `g = c2 r`.
+#[derive(Clone, Copy, Debug)]
+struct CharParts {
+    ia: f64,
+    u: f64,
+    r: f64,
+    p: f64,
+    irho: f64,
+    c2: f64,
+    sq: f64,
+    g: f64,
+}
+
+#[inline(always)]
+fn char_parts(x: &NodeInput, s: &Scalars) -> CharParts {
     let ia = 1.0 / x.a;
     let u = x.q * ia;
     let r = x.a / x.a0;
@@ -299,27 +324,34 @@ pub fn characteristics(x: &NodeInput, s: &Scalars) -> Characteristics {
     let c2 = x.b0 * s.beta1 * p * irho;
     let sq = (c2 + s.alpha * (s.alpha - 1.0) * u * u).sqrt();
     let g = c2 * r;
-    Characteristics {
-        lambda1: s.alpha * u + sq,
-        lambda2: s.alpha * u - sq,
-        s2: s.kr * u - g * x.da0 + x.a * (p - 1.0) * irho * x.db0,
+    CharParts {
+        ia,
+        u,
+        r,
+        p,
+        irho,
+        c2,
+        sq,
+        g,
     }
 }
 
 /// [`characteristics`] and the gradients of `lambda1`, `lambda2`, `s2` w.r.t. the 9 node inputs.
 pub fn characteristics_jac(x: &NodeInput, s: &Scalars) -> (Characteristics, [[f64; NIN]; 3]) {
     let ch = characteristics(x, s);
-    let (a, q, a0, b0, da0, db0) = (x.a, x.q, x.a0, x.b0, x.da0, x.db0);
+    let (a, a0, b0, da0, db0) = (x.a, x.a0, x.b0, x.da0, x.db0);
     let (al, b1, kr) = (s.alpha, s.beta1, s.kr);
-    let ia = 1.0 / a;
-    let u = q * ia;
-    let r = a / a0;
-    let p = pow_b1(r, b1);
+    let CharParts {
+        ia,
+        u,
+        r,
+        p,
+        irho,
+        c2,
+        sq,
+        g,
+    } = char_parts(x, s);
     let lr = r.ln();
-    let irho = 1.0 / s.rho;
-    let c2 = b0 * b1 * p * irho;
-    let sq = (c2 + al * (al - 1.0) * u * u).sqrt();
-    let g = c2 * r;
     // gradients of u, c2
     let mut du = [0.0; NIN];
     du[I_A] = -u * ia;
@@ -366,17 +398,19 @@ pub fn characteristics_vjp(
     bars: [f64; 3],
     with_beta1: bool,
 ) -> [f64; NIN] {
-    let (a, q, a0, b0, da0, db0) = (x.a, x.q, x.a0, x.b0, x.da0, x.db0);
+    let (a, a0, b0, da0, db0) = (x.a, x.a0, x.b0, x.da0, x.db0);
     let (al, b1, kr) = (s.alpha, s.beta1, s.kr);
     // forward: the intermediate values of `characteristics`
-    let ia = 1.0 / a;
-    let u = q * ia;
-    let r = a / a0;
-    let p = pow_b1(r, b1);
-    let irho = 1.0 / s.rho;
-    let c2 = b0 * b1 * p * irho;
-    let sq = (c2 + al * (al - 1.0) * u * u).sqrt();
-    let g = c2 * r;
+    let CharParts {
+        ia,
+        u,
+        r,
+        p,
+        irho,
+        c2,
+        sq,
+        g,
+    } = char_parts(x, s);
     let pm1 = p - 1.0;
     // reverse: lambda1 = al u + sq, lambda2 = al u - sq,
     // s2 = kr u - g da0 + a (p - 1) irho db0
