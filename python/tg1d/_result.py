@@ -226,7 +226,8 @@ def estimate(
         ``ftol`` (relative reduction of J, default 1e-10), ``maxcor`` (L-BFGS memory, 10),
         ``maxls`` (line-search trials, 20), ``global_search`` (``"auto"``: a coarse scan against
         cycle skipping when at most 2 components have finite bounds; ``"off"``; or points per
-        component), ``regularization`` (``"auto"``: smoothness on field parameters with an
+        component; the scan's forward runs use every core, ``RAYON_NUM_THREADS`` limits them,
+        the result is the same), ``regularization`` (``"auto"``: smoothness on field parameters with an
         automatic weight; ``None``; ``("smooth", gamma)``; ``("identity", gamma)``),
         ``memory_budget`` (bytes the adjoint may keep; default the problem's; None: full history when it fits in 2 GiB, binomial checkpointing inside 2 GiB otherwise)
     """
