@@ -588,6 +588,13 @@ pub struct PyObservations {
     pub inner: Observations,
 }
 
+impl PyObservations {
+    /// A (nt, nz) array of the sections' grid.
+    fn grid<'py>(&self, py: Python<'py>, v: &[f64]) -> Bound<'py, PyArrayDyn<f64>> {
+        arr2(py, v.to_vec(), self.inner.nt(), self.inner.nz())
+    }
+}
+
 #[pymethods]
 impl PyObservations {
     #[new]
@@ -649,22 +656,15 @@ impl PyObservations {
     /// pressure data (nt, nz), NaN = not measured; None when no pressure was given
     #[getter]
     fn pressure<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArrayDyn<f64>>> {
-        self.inner
-            .pressure
-            .as_ref()
-            .map(|p| arr2(py, p.clone(), self.inner.nt(), self.inner.nz()))
+        self.inner.pressure.as_ref().map(|p| self.grid(py, p))
     }
     /// pressure weights (nt, nz); None when no pressure was given
     #[getter]
     fn weight_pressure<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArrayDyn<f64>>> {
-        self.inner.pressure.as_ref().map(|_| {
-            arr2(
-                py,
-                self.inner.weight_pressure.clone(),
-                self.inner.nt(),
-                self.inner.nz(),
-            )
-        })
+        self.inner
+            .pressure
+            .as_ref()
+            .map(|_| self.grid(py, &self.inner.weight_pressure))
     }
 
     /// sections (nz,)
@@ -680,42 +680,22 @@ impl PyObservations {
     /// area data (nt, nz), NaN = not measured
     #[getter]
     fn area<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        arr2(
-            py,
-            self.inner.area.clone(),
-            self.inner.nt(),
-            self.inner.nz(),
-        )
+        self.grid(py, &self.inner.area)
     }
     /// flux data (nt, nz), NaN = not measured
     #[getter]
     fn flux<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        arr2(
-            py,
-            self.inner.flux.clone(),
-            self.inner.nt(),
-            self.inner.nz(),
-        )
+        self.grid(py, &self.inner.flux)
     }
     /// area weights (nt, nz)
     #[getter]
     fn weight_area<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        arr2(
-            py,
-            self.inner.weight_area.clone(),
-            self.inner.nt(),
-            self.inner.nz(),
-        )
+        self.grid(py, &self.inner.weight_area)
     }
     /// flux weights (nt, nz)
     #[getter]
     fn weight_flux<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        arr2(
-            py,
-            self.inner.weight_flux.clone(),
-            self.inner.nt(),
-            self.inner.nz(),
-        )
+        self.grid(py, &self.inner.weight_flux)
     }
     #[getter]
     fn nz(&self) -> usize {

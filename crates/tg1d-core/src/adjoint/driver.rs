@@ -71,6 +71,16 @@ fn state_parts(v: &[f64], n: usize) -> (&[f64], &[f64]) {
     (&v[..n], &v[off..off + n])
 }
 
+/// The working state: slot `cur` of the snapshot buffer, or `work` (a free function over the
+/// fields, so that the other fields stay free to borrow).
+fn working_state<'a>(cur: Option<usize>, slots: &'a [f64], work: &'a [f64]) -> &'a [f64] {
+    let w = work.len();
+    match cur {
+        Some(c) => &slots[c * w..(c + 1) * w],
+        None => work,
+    }
+}
+
 /// [`state_parts`], mutable.
 fn split_state(v: &mut [f64], n: usize) -> (&mut [f64], &mut [f64]) {
     let off = flux_offset(n);
@@ -216,11 +226,7 @@ impl GradientRun {
             }
         }
         if observe {
-            let st = match self.cur {
-                Some(c) => &self.slots[c * w..(c + 1) * w],
-                None => &self.work[..],
-            };
-            let (a, q) = state_parts(st, n);
+            let (a, q) = state_parts(working_state(self.cur, &self.slots, &self.work), n);
             self.op.accumulate(k + 1, a, q);
         }
         Ok(())
@@ -273,12 +279,7 @@ impl GradientRun {
         }
         // the last step, into `next`, keeping U^{Nt-1} as the working state
         {
-            let w = self.work.len();
-            let st = match self.cur {
-                Some(c) => &self.slots[c * w..(c + 1) * w],
-                None => &self.work[..],
-            };
-            let (a, q) = state_parts(st, n);
+            let (a, q) = state_parts(working_state(self.cur, &self.slots, &self.work), n);
             let (an, qn) = split_state(&mut self.next, n);
             step(&self.setup, &mut self.ws, ns - 1, a, q, an, qn)?;
             self.setup.check_state(ns, an, qn)?;
@@ -332,12 +333,8 @@ impl GradientRun {
                 Action::Reverse { step: k } => {
                     // (reverse_step writes the adjoint of U^k: no zeroing)
                     {
-                        let w = self.work.len();
-                        let st = match self.cur {
-                            Some(c) => &self.slots[c * w..(c + 1) * w],
-                            None => &self.work[..],
-                        };
-                        let (a, q) = state_parts(st, s_n);
+                        let (a, q) =
+                            state_parts(working_state(self.cur, &self.slots, &self.work), s_n);
                         let (anb, qnb) = split_bar(&mut bar_next, off, s_n);
                         let (ab, qb) = split_bar(&mut bar, off, s_n);
                         reverse_step(
