@@ -191,6 +191,51 @@ fn checkpointed_gradient_is_bitwise_the_full_history_one() {
     }
 }
 
+/// The snapshot buffer may come back from an earlier gradient of the thread (holding its
+/// states) and be written with streaming stores or by the steps: none of it changes a bit of
+/// the result, with full history or checkpointing.
+#[test]
+fn gradient_does_not_depend_on_how_snapshots_are_written_or_what_the_buffer_held() {
+    use tg1d_core::adjoint::{release_snapshot_buffer, GradientRun};
+    let p = small_problem(0.55, Ends::FluxPressure, 300);
+    let obs = small_observations(&p);
+    let state = tg1d_core::history::state_bytes(p.vessel.mesh.n_nodes());
+    let budget = 13 * state + 4 * 300 * std::mem::size_of::<tg1d_core::history::Action>();
+    let run = |budget: Option<usize>, stream: Option<bool>| {
+        let mut r = GradientRun::new(&p, &obs, budget).unwrap();
+        if let Some(on) = stream {
+            r.set_streaming_stores(on);
+        }
+        let m = r.forward().unwrap();
+        (m.j.to_bits(), r.backward().unwrap())
+    };
+    // the reference: a thread with no spare buffer, fresh zeroed pages
+    let reference = std::thread::scope(|s| {
+        s.spawn(|| {
+            release_snapshot_buffer();
+            run(None, Some(false))
+        })
+        .join()
+        .unwrap()
+    });
+    let other = small_problem(0.5, Ends::FluxPressure, 300);
+    let other_obs = small_observations(&other);
+    for b in [None, Some(budget)] {
+        for stream in [None, Some(false), Some(true)] {
+            // fill this thread's spare buffer with another problem's states (same size)
+            let (_, g_other, _) = gradient(&other, &other_obs, None).unwrap();
+            assert_ne!(g_other, reference.1);
+            let got = run(b, stream);
+            assert_eq!(got.0, reference.0, "J, budget {b:?}, streaming {stream:?}");
+            assert!(
+                got.1 == reference.1,
+                "gradient differs: budget {b:?}, streaming {stream:?}"
+            );
+        }
+    }
+    release_snapshot_buffer();
+}
+
 /// Central differences on the SPEC §7 estimation problem for beta, an A0 direction and an
 /// inlet-flux direction: the adjoint matches to at least 7 digits.
 #[test]

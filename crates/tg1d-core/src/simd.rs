@@ -130,27 +130,6 @@ impl AVec {
         AVec { buf, len: n }
     }
 
-    /// `n` zeros from the system's zeroed pages (`alloc_zeroed`): nothing is written until used,
-    /// so a large buffer costs no pass over its memory.
-    pub fn zeros_lazy(n: usize) -> AVec {
-        let blocks = n.div_ceil(4);
-        if blocks == 0 {
-            return AVec::zeros(0);
-        }
-        let layout = std::alloc::Layout::array::<F64x4>(blocks).expect("AVec size overflows");
-        // SAFETY: the layout has a non-zero size; a null pointer is handled; the memory is
-        // allocated with the layout `Vec<F64x4>` uses for `blocks` elements, and all-zero bits
-        // are a valid `F64x4` (four 0.0), so the vector owns `blocks` initialized elements.
-        let buf = unsafe {
-            let ptr = std::alloc::alloc_zeroed(layout) as *mut F64x4;
-            if ptr.is_null() {
-                std::alloc::handle_alloc_error(layout);
-            }
-            Vec::from_raw_parts(ptr, blocks, blocks)
-        };
-        AVec { buf, len: n }
-    }
-
     /// A copy of `x`.
     pub fn from_slice(x: &[f64]) -> AVec {
         let mut v = AVec::zeros(x.len());
@@ -330,10 +309,6 @@ mod tests {
             }
             let w = AVec::from_slice(&v);
             assert_eq!(&w[..], &v[..]);
-            let z = AVec::zeros_lazy(n);
-            assert_eq!(z.len(), n);
-            assert!(z.iter().all(|&x| x == 0.0));
-            assert_eq!(z.as_ptr() as usize % 32, 0);
             assert!(w.iter().enumerate().all(|(i, &x)| x == i as f64));
         }
     }

@@ -6,6 +6,7 @@ use super::step::{reverse_step, AdjWorkspace, GradAcc};
 use super::InputVector;
 use crate::error::{Result, Tg1dError};
 use crate::forward::{step, Setup, Workspace};
+use crate::history::pages::PageBuf;
 use crate::history::{revolve, slots_for_budget, state_bytes, Action, Schedule};
 use crate::model::Problem;
 use crate::observe::{Misfit, ObsOperator, Observations};
@@ -45,7 +46,10 @@ pub struct GradientRun {
     split: usize,
     /// the snapshots, slot k at `[w k, w (k + 1))` with `w` the state length (see
     /// [`state_parts`]), one allocation (grown as slots are first filled, in slot order)
-    slots: AVec,
+    slots: PageBuf,
+    /// copy stored states with streaming stores instead of stepping into their slots (see
+    /// [`streams`])
+    stream: bool,
     work: AVec,
     next: AVec,
     /// `Some(k)`: the working state is the content of slot k (restored, or stepped into it,
@@ -57,6 +61,46 @@ pub struct GradientRun {
     final_area: Vec<f64>,
     misfit: Option<Misfit>,
     problem: Problem,
+}
+
+impl Drop for GradientRun {
+    /// The snapshot buffer becomes this thread's spare one (see `history::pages`).
+    fn drop(&mut self) {
+        std::mem::replace(&mut self.slots, PageBuf::zeros(0)).give_back();
+    }
+}
+
+/// Ask the processor to bring `v` into L2 (no effect on results; nothing on other
+/// architectures than x86-64). The backward sweep reads the snapshots in decreasing step order,
+/// each in increasing addresses, a pattern the hardware prefetchers do not follow from one
+/// state to the next: measured (`split -- 128 16000`), the backward sweep 2.10 -> 1.55
+/// forwards with the next state prefetched during a reversal (hint T1: T0 was slower at
+/// N = 1024, its 16 KiB pushing the sweep's data out of L1).
+#[inline]
+fn prefetch(v: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    for c in v.chunks(8) {
+        // SAFETY: a prefetch of an address inside a live slice (it never faults, and has no
+        // effect on memory contents).
+        unsafe {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
+            _mm_prefetch::<_MM_HINT_T1>(c.as_ptr() as *const i8);
+        }
+    }
+}
+
+/// Whether the first sweep writes its snapshots with streaming stores ([`PageBuf::stream_from`],
+/// a copy from the working state) rather than stepping straight into their slots: for
+/// snapshot buffers of more than 8 MiB (four times this machine's L2) of states of at least
+/// 4 KiB (256 nodes). Measured (`cargo run --release -p tg1d-benches --bin split -- N STEPS`,
+/// the first sweep in forwards, plain -> streaming): N = 1024, 1000 steps 1.25 -> 1.09, 2000
+/// steps 1.23 -> 1.10; N = 512, 2000 steps 1.24 -> 1.12; N = 256, 8000 steps 1.31 -> 1.14;
+/// N = 1024, 250 and 500 steps the same either way. States of N = 128 came back slower in the
+/// backward sweep (4000 steps: 1.39 -> 1.55 forwards), whatever the length. Results are
+/// bitwise the same either way.
+fn streams(slots_used: usize, n_nodes: usize) -> bool {
+    let state = state_bytes(n_nodes);
+    state >= 4096 && slots_used.saturating_mul(state) > 8 << 20
 }
 
 /// Offset of the flux part of a stored state of n nodes: the area at `[0, n)`, the flux at
@@ -128,7 +172,8 @@ impl GradientRun {
             .position(|a| matches!(a, Action::Reverse { .. }))
             .unwrap_or(schedule.actions.len());
         Ok(GradientRun {
-            slots: AVec::zeros(0),
+            slots: PageBuf::zeros(0),
+            stream: streams(schedule.max_slots_used, n),
             cur: None,
             work: AVec::zeros(2 * flux_offset(n)),
             next: AVec::zeros(2 * flux_offset(n)),
@@ -142,6 +187,13 @@ impl GradientRun {
             schedule,
             split,
         })
+    }
+
+    /// Write the snapshots with streaming stores (`true`) or step into them (`false`) whatever
+    /// the sizes (the default is chosen from them, see the performance notes): for tests and
+    /// measurements, the results are bitwise the same.
+    pub fn set_streaming_stores(&mut self, on: bool) {
+        self.stream = on;
     }
 
     /// Memory and recomputation figures.
@@ -162,12 +214,14 @@ impl GradientRun {
         self.schedule.actions.capacity() * std::mem::size_of::<Action>()
     }
 
-    /// The snapshot buffer, every slot the schedule uses (pages zeroed by the system as they are
-    /// first written: no pass over the memory).
+    /// The snapshot buffer, every slot the schedule uses: the thread's spare buffer when large
+    /// enough (see `history::pages`; every slot is written before it is read), fresh pages from
+    /// the system otherwise.
     fn ensure_slots(&mut self) {
         let need = self.schedule.max_slots_used * self.work.len();
         if self.slots.len() < need {
-            self.slots = AVec::zeros_lazy(need);
+            std::mem::replace(&mut self.slots, PageBuf::zeros(0)).give_back();
+            self.slots = PageBuf::take(need);
         }
     }
 
@@ -177,6 +231,7 @@ impl GradientRun {
             Action::Store { slot, .. } => {
                 self.ensure_slots();
                 match self.cur {
+                    None if self.stream => self.slots.stream_from(slot * w, &self.work),
                     None => self.slots[slot * w..(slot + 1) * w].copy_from_slice(&self.work),
                     Some(c) if c != slot => self.slots.copy_within(c * w..(c + 1) * w, slot * w),
                     Some(_) => {}
@@ -264,7 +319,7 @@ impl GradientRun {
                     // a step whose result is stored next goes straight into its slot
                     match self.schedule.actions.get(idx + 1) {
                         Some(&Action::Store { slot, step })
-                            if step == to && self.cur != Some(slot) =>
+                            if step == to && self.cur != Some(slot) && !self.stream =>
                         {
                             self.advance(from, to - 1, true)?;
                             self.step_once(to - 1, Some(slot), true)?;
@@ -331,6 +386,13 @@ impl GradientRun {
             match act {
                 Action::Advance { from, to } => self.advance(from, to, false)?,
                 Action::Reverse { step: k } => {
+                    // the state the next reversal restores, on its way to the caches while
+                    // this one runs (see prefetch)
+                    if let Some(&Action::Restore { slot, .. }) = self.schedule.actions.get(idx + 1)
+                    {
+                        let w = self.work.len();
+                        prefetch(&self.slots[slot * w..(slot + 1) * w]);
+                    }
                     // (reverse_step writes the adjoint of U^k: no zeroing)
                     {
                         let (a, q) =
@@ -407,6 +469,14 @@ impl GradientRun {
     pub fn model_values(&self) -> (&[f64], &[f64]) {
         self.op.model_values()
     }
+}
+
+/// Give the calling thread's spare snapshot buffer back to the system. Each thread keeps the
+/// snapshot buffer of its last gradient (up to 64 MiB) for the next one, which then costs no
+/// fresh pages (an optimizer asks for one gradient after another of the same size); call this
+/// when no more gradients are coming and the memory matters.
+pub fn release_snapshot_buffer() {
+    PageBuf::release_spare();
 }
 
 /// J, dJ/d(every input), and the memory figures, in one forward and one backward sweep.

@@ -13,7 +13,7 @@ mod kernel;
 mod step;
 mod tangent;
 
-pub use driver::{gradient, misfit, GradientRun, RunStats};
+pub use driver::{gradient, misfit, release_snapshot_buffer, GradientRun, RunStats};
 pub use tangent::{tangent, TangentRun};
 
 use serde::{Deserialize, Serialize};

@@ -1,6 +1,7 @@
 //! State history for the adjoint sweep: the binomial checkpoint schedule (as data) and
 //! the choice of snapshot slots from a memory budget.
 
+pub(crate) mod pages;
 pub mod schedule;
 
 pub use schedule::{revolve, Action, Schedule};

@@ -294,6 +294,9 @@ impl Objective<'_> {
         }
         let theta = clamped(&self.scaling.theta(y), self.lo, self.hi);
         let p = self.set.apply(self.base, &theta)?;
+        // the last run's snapshot buffer becomes this thread's spare one, which the new run
+        // takes (no fresh pages per evaluation)
+        drop(self.cache.borrow_mut().take());
         let mut run = GradientRun::new(&p, self.obs, self.budget)?;
         let m = run.forward()?;
         let f = m.j + regularization(self.tik.as_ref(), &theta);
