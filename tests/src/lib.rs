@@ -53,6 +53,11 @@ pub fn small_problem(beta1: f64, ends: Ends, n_steps: usize) -> Problem {
 /// [`small_problem`] on `n_el` elements (the vectorized passes work on blocks of four nodes:
 /// other counts exercise their remainders).
 pub fn small_problem_n(beta1: f64, ends: Ends, n_steps: usize, n_el: usize) -> Problem {
+    small_problem_dt(beta1, ends, n_steps, n_el, 2e-5)
+}
+
+/// [`small_problem_n`] with time step `dt` (finer meshes need a smaller one: CFL).
+pub fn small_problem_dt(beta1: f64, ends: Ends, n_steps: usize, n_el: usize, dt: f64) -> Problem {
     let z: Vec<f64> = (0..=n_el)
         .map(|i| {
             let x = i as f64 / n_el as f64;
@@ -70,7 +75,6 @@ pub fn small_problem_n(beta1: f64, ends: Ends, n_steps: usize, n_el: usize) -> P
         .map(|(&z, &a)| 2.0 * a * 2.0e5 * (1.0 + 0.3 * z / 2.0))
         .collect();
     let vessel = Vessel::new(mesh, a0.clone(), b0.clone(), beta1, 1.05, 0.8, 1.0, 50.0).unwrap();
-    let dt = 2e-5;
     let t_end = dt * n_steps as f64;
     let ts: Vec<f64> = (0..=60).map(|k| k as f64 * t_end / 60.0 * 1.0001).collect();
     let pulse = |t: f64| {
@@ -118,7 +122,8 @@ pub fn small_observations(problem: &Problem) -> Observations {
     let zs = vec![0.03, 0.5, 1.0, 1.37, 1.9, 2.0];
     let t_end = problem.dt * problem.n_steps as f64;
     let ts: Vec<f64> = (0..12)
-        .map(|k| k as f64 * t_end / 11.0 * 0.999 + 1e-6)
+        // (off the steps by 1e-6, less for very short runs: the last instant stays inside)
+        .map(|k| k as f64 * t_end / 11.0 * 0.999 + 1e-6f64.min(9e-4 * t_end))
         .collect();
     let mut rng = Rng::new(7);
     let nz = zs.len();

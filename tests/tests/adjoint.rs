@@ -9,7 +9,7 @@
 
 use tg1d_core::adjoint::{gradient, misfit, tangent, InputVector};
 use tg1d_core::model::{Condition, Problem};
-use tg1d_tests::{small_observations, small_problem, small_problem_n, Ends, Rng};
+use tg1d_tests::{small_observations, small_problem, small_problem_dt, small_problem_n, Ends, Rng};
 
 fn random_direction(p: &Problem, seed: u64) -> InputVector {
     let mut rng = Rng::new(seed);
@@ -133,6 +133,32 @@ fn dot_product_for_every_block_remainder() {
             }
         }
     }
+}
+
+/// The backward step works in chunks of 128 elements: meshes of one chunk exactly, of one
+/// more element (a last chunk of one), of chunks with every remainder, of several chunks.
+#[test]
+fn dot_product_across_the_chunks_of_the_backward_step() {
+    // (the time step scaled with the mesh, at the CFL number of 24 elements and 2e-5)
+    let dt = |n_el: usize| 2e-5 * 24.0 / n_el as f64;
+    for n_el in [128, 129, 131, 257, 390] {
+        let p = small_problem_dt(0.5, Ends::FluxPressure, 120, n_el, dt(n_el));
+        let obs = small_observations(&p);
+        let g = gradient(&p, &obs, None).unwrap().1;
+        let (tl, ad, rel) = tangent_and_adjoint(&p, &obs, &g, 5);
+        assert!(
+            rel <= 1e-12,
+            "{n_el} elements: TL {tl:e} adjoint {ad:e} rel {rel:e}"
+        );
+    }
+    let p = small_problem_dt(0.6, Ends::AreaFlux, 120, 258, dt(258));
+    let obs = small_observations(&p);
+    let g = gradient(&p, &obs, None).unwrap().1;
+    let (tl, ad, rel) = tangent_and_adjoint(&p, &obs, &g, 6);
+    assert!(
+        rel <= 1e-12,
+        "258 elements, beta1 0.6: TL {tl:e} adjoint {ad:e} rel {rel:e}"
+    );
 }
 
 #[test]

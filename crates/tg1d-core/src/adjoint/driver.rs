@@ -74,8 +74,8 @@ impl Drop for GradientRun {
 /// architectures than x86-64). The backward sweep reads the snapshots in decreasing step order,
 /// each in increasing addresses, a pattern the hardware prefetchers do not follow from one
 /// state to the next: measured (`split -- 128 16000`), the backward sweep 2.10 -> 1.55
-/// forwards with the next state prefetched during a reversal (hint T1: T0 was slower at
-/// N = 1024, its 16 KiB pushing the sweep's data out of L1).
+/// forwards with the next state prefetched during a reversal, 1.48 with the one after it
+/// (hint T1: T0 was slower at N = 1024, its 16 KiB pushing the sweep's data out of L1).
 #[inline]
 fn prefetch(v: &[f64]) {
     #[cfg(target_arch = "x86_64")]
@@ -386,10 +386,14 @@ impl GradientRun {
             match act {
                 Action::Advance { from, to } => self.advance(from, to, false)?,
                 Action::Reverse { step: k } => {
-                    // the state the next reversal restores, on its way to the caches while
-                    // this one runs (see prefetch)
-                    if let Some(&Action::Restore { slot, .. }) = self.schedule.actions.get(idx + 1)
-                    {
+                    // the state restored two reversals ahead (full history alternates Restore
+                    // and Reverse), else the next one, on its way to the caches while this one
+                    // runs (see prefetch)
+                    let ahead = |j: usize| match self.schedule.actions.get(idx + j) {
+                        Some(&Action::Restore { slot, .. }) => Some(slot),
+                        _ => None,
+                    };
+                    if let Some(slot) = ahead(3).or_else(|| ahead(1)) {
                         let w = self.work.len();
                         prefetch(&self.slots[slot * w..(slot + 1) * w]);
                     }

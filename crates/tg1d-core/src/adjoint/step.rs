@@ -3,8 +3,8 @@
 use super::kernel::{kernel_vjp, ConstBar, KernelBar, NodeConst};
 use crate::error::Result;
 use crate::forward::{
-    boundary_system, kernel_pass_keep, solve2x2_transpose, windkessel_row_jac, BcKind, Setup, Side,
-    Workspace,
+    boundary_system, kernel_pass_range, solve2x2_transpose, windkessel_row_jac, BcKind, Setup,
+    Side, Workspace,
 };
 use crate::simd::{blocks, AVec, Real};
 use crate::wall_law::{self, characteristics_vjp, NIN};
@@ -82,7 +82,8 @@ pub(crate) struct AdjWorkspace {
 impl AdjWorkspace {
     pub fn new(n: usize) -> AdjWorkspace {
         AdjWorkspace {
-            fwd: Workspace::new(n),
+            // the kernel of one chunk
+            fwd: Workspace::new(n.min(CHUNK + 1)),
             ga: AVec::zeros(n),
             gq: AVec::zeros(n),
             eb: ElemBars::new(n),
@@ -239,7 +240,6 @@ pub(crate) fn reverse_step(
 ) -> Result<()> {
     let nn = s.n;
 
-    kernel_pass_keep(s, &mut w.fwd, n, a, q)?;
     // 5'. interior solve: rbar = M_II^{-1} Ubar_I^{n+1}; Ubar_B^{n+1} -= M_IB^T rbar
     w.ga[0] = 0.0;
     w.gq[0] = 0.0;
@@ -287,18 +287,19 @@ pub(crate) fn reverse_step(
     Ok(())
 }
 
-/// Entries before element 0 in the element-bar arrays: four, so that element e sits at the
-/// same offset modulo the four lanes as node e in the other arrays (the element pass's stores
-/// then do not straddle cache lines more often than its loads); entry `PAD - 1` stays zero
-/// (the left element of node 0), and so does entry `PAD + N - 1` (the right element of the
-/// last node).
+/// Entries before a chunk's first element in the element-bar arrays: four, so that element e
+/// sits at the same offset modulo the four lanes as node e in the other arrays (the element
+/// pass's stores then do not straddle cache lines more often than its loads). Entry `PAD - 1`
+/// holds the previous chunk's last element (zero for the first chunk: node 0 has no left
+/// element); after the last chunk's elements, one zero entry (the last node has no right
+/// element).
 const PAD: usize = 4;
 
-/// The element bars of the reversed assembly (pass 1 of 2). Element e writes at index
-/// `e + PAD` of arrays of `N + PAD` entries, so that node i finds the part of its left element
-/// (i is that element's right node) at `[i - 1 + PAD]` (`*_r`) and the part of its right
-/// element (i is its left node) at `[i + PAD]` (`*_l`). The four mean-value bars are shared by
-/// both nodes of an element.
+/// The element bars of the reversed assembly (pass 1 of 2), for one chunk of elements
+/// `e0..e1` (see [`CHUNK`]). Element `e0 + j` writes at index `j + PAD`, so that node
+/// `e0 + j` finds the part of its left element (of which it is the right node) at
+/// `[j - 1 + PAD]` (`*_r`) and the part of its right element (of which it is the left node)
+/// at `[j + PAD]` (`*_l`). The four mean-value bars are shared by both nodes of an element.
 ///
 /// (One fused pass, the bars of four elements going to their nodes through a lane shift in
 /// registers, was measured 30 % slower: the 16 AVX2 registers spill.)
@@ -310,14 +311,25 @@ pub(crate) struct ElemBars {
 
 impl ElemBars {
     fn new(n: usize) -> ElemBars {
+        let len = n.min(CHUNK + 1) + PAD;
         ElemBars {
-            bars: std::array::from_fn(|_| AVec::zeros(n + PAD)),
+            bars: std::array::from_fn(|_| AVec::zeros(len)),
         }
     }
 }
 
+/// Elements per chunk of the backward step's kernel, element and node passes (a multiple of
+/// four): the kernel values (8 arrays) and the element bars (12) of a chunk, 20 KiB, stay in
+/// L1 between the passes. Measured (`cargo run --release -p tg1d-benches --bin split -- 1024
+/// 2000`, the backward sweep in forwards): whole-mesh passes 1.43-1.49, chunks of 64
+/// elements 1.39, of 128 1.32-1.38 (the kernel chunked too: 1.33-1.35), of 256 1.47. Meshes
+/// of at most 128 elements are one chunk. (An earlier attempt, before the arrays were
+/// aligned and staggered against 4K aliasing, had found no gain.)
+const CHUNK: usize = 128;
+
 /// The reversed element assembly, then the nodal kernel VJP: pass 1 over the elements,
-/// pass 2 over the nodes, four at a time each.
+/// pass 2 over the nodes, four at a time each, chunk by chunk of [`CHUNK`] elements so that
+/// the element bars stay in L1 (one chunk-sized set of bar arrays, reused).
 #[inline(always)]
 fn assembly_and_kernel_vjp(
     s: &Setup,
@@ -328,11 +340,38 @@ fn assembly_and_kernel_vjp(
     qbar: &mut [f64],
     acc: &mut GradAcc,
 ) {
-    element_bars(s, w, q);
-    if acc.with_beta1 {
-        node_pass::<true>(s, w, a, q, abar, qbar, acc);
-    } else {
-        node_pass::<false>(s, w, a, q, abar, qbar, acc);
+    let n = s.n;
+    let m = n - 1;
+    // the left element of node 0: none
+    for b in w.eb.bars.iter_mut() {
+        b[PAD - 1] = 0.0;
+    }
+    let mut e0 = 0;
+    while e0 < m {
+        let e1 = (e0 + CHUNK).min(m);
+        // the kernel at the chunk's nodes e0..=e1 (node e1 again with the next chunk)
+        kernel_pass_range(s, &mut w.fwd, a, q, e0, e1 + 1);
+        element_bars(s, w, q, e0, e1);
+        // nodes e0..e1, and the last node with the last chunk
+        let i1 = if e1 == m {
+            // the right element of the last node: none
+            for b in w.eb.bars.iter_mut() {
+                b[PAD + m - e0] = 0.0;
+            }
+            n
+        } else {
+            e1
+        };
+        if acc.with_beta1 {
+            node_pass::<true>(s, w, a, q, abar, qbar, acc, e0, i1);
+        } else {
+            node_pass::<false>(s, w, a, q, abar, qbar, acc, e0, i1);
+        }
+        // the last element of this chunk is the left element of the next chunk's first node
+        for b in w.eb.bars.iter_mut() {
+            b[PAD - 1] = b[PAD - 1 + e1 - e0];
+        }
+        e0 = e1;
     }
 }
 
@@ -356,28 +395,30 @@ struct ElemIn<'a> {
 
 /// Pass 1: the adjoint of the element-by-element assembly of `forward::assemble_rhs`, from
 /// the solved adjoints `(ga, gq)` of the right-hand side.
+/// Elements `e0..e1` (their bars at `e - e0 + PAD`).
 #[inline(never)]
-fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64]) {
-    let n = s.n;
-    let m = n - 1;
+fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize) {
+    let m = e1 - e0;
+    let (el, nd) = (e0..e1, e0..e1 + 1);
     let k = &w.fwd;
     let x = ElemIn {
         dt: s.dt,
-        ih: &s.ih[..m],
-        h3: &s.h3[..m],
-        h6: &s.h6[..m],
-        ga: &w.ga[..n],
-        gq: &w.gq[..n],
-        q: &q[..n],
-        f2: &k.f2[..n],
-        b2: &k.b2[..n],
-        h21: &k.h21[..n],
-        h22: &k.h22[..n],
-        bu21: &k.bu21[..n],
-        bu22: &k.bu22[..n],
+        ih: &s.ih[el.clone()],
+        h3: &s.h3[el.clone()],
+        h6: &s.h6[el],
+        ga: &w.ga[nd.clone()],
+        gq: &w.gq[nd.clone()],
+        q: &q[nd.clone()],
+        // (the chunk's kernel: node e0 + j at j)
+        f2: &k.f2[..m + 1],
+        b2: &k.b2[..m + 1],
+        h21: &k.h21[..m + 1],
+        h22: &k.h22[..m + 1],
+        bu21: &k.bu21[..m + 1],
+        bu22: &k.bu22[..m + 1],
     };
     let [o0, o1, o2, o3, o4, o5, o6, o7, o8, o9, o10, o11] = &mut w.eb.bars;
-    // element e is written at e + 1
+    // element e0 + j is written at j + PAD
     let out: [&mut [f64]; 12] = [
         &mut o0[PAD..PAD + m],
         &mut o1[PAD..PAD + m],
@@ -435,6 +476,9 @@ struct NodeOut<'a> {
 
 /// Pass 2: at every node, the bars of its two elements summed (left element's part first),
 /// then the kernel VJP.
+/// Nodes `i0..i1` of the chunk whose first element is `i0` (bars of element `i0 + j` at
+/// `j + PAD`, of element `i0 - 1` at `PAD - 1`).
+#[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn node_pass<const B1: bool>(
     s: &Setup,
@@ -444,42 +488,45 @@ fn node_pass<const B1: bool>(
     abar: &mut [f64],
     qbar: &mut [f64],
     acc: &mut GradAcc,
+    i0: usize,
+    i1: usize,
 ) {
-    let n = s.n;
+    let n = i1 - i0;
+    let r = i0..i1;
     let k = &w.fwd;
     let c = &s.nc;
     let x = NodeIn {
         alpha: s.sc.alpha,
         kr: s.sc.kr,
         beta1: s.sc.beta1,
-        a: &a[..n],
-        q: &q[..n],
+        a: &a[r.clone()],
+        q: &q[r.clone()],
         ia: &k.ia[..n],
         p: &k.p[..n],
-        a0: &s.a0[..n],
-        inv_a0: &c.inv_a0[..n],
-        k: &c.k[..n],
-        g: &c.g[..n],
-        ca: &c.ca[..n],
-        cb: &c.cb[..n],
-        e1: &c.e1[..n],
+        a0: &s.a0[r.clone()],
+        inv_a0: &c.inv_a0[r.clone()],
+        k: &c.k[r.clone()],
+        g: &c.g[r.clone()],
+        ca: &c.ca[r.clone()],
+        cb: &c.cb[r.clone()],
+        e1: &c.e1[r.clone()],
     };
     let cb = &mut acc.consts;
     let mut o = NodeOut {
-        abar: &mut abar[..n],
-        qbar: &mut qbar[..n],
-        inv_a0: &mut cb.inv_a0[..n],
-        k: &mut cb.k[..n],
-        g: &mut cb.g[..n],
-        ca: &mut cb.ca[..n],
-        cb: &mut cb.cb[..n],
-        e1: &mut cb.e1[..n],
-        alpha: &mut cb.node_alpha[..n],
-        kr: &mut cb.node_kr[..n],
-        beta1: &mut cb.node_beta1[..n],
+        abar: &mut abar[r.clone()],
+        qbar: &mut qbar[r.clone()],
+        inv_a0: &mut cb.inv_a0[r.clone()],
+        k: &mut cb.k[r.clone()],
+        g: &mut cb.g[r.clone()],
+        ca: &mut cb.ca[r.clone()],
+        cb: &mut cb.cb[r.clone()],
+        e1: &mut cb.e1[r.clone()],
+        alpha: &mut cb.node_alpha[r.clone()],
+        kr: &mut cb.node_kr[r.clone()],
+        beta1: &mut cb.node_beta1[r],
     };
-    // node i: the `_r` part of element i-1 at [i], the `_l` part of element i at [i + 1]
-    // element e is at e + PAD: node i's left element at i - 1 + PAD, its right one at i + PAD
+    // node i0 + j: its left element's `_r` part at [j - 1 + PAD], its right element's `_l`
+    // part at [j + PAD]
     let eb_r: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][PAD - 1..PAD - 1 + n]);
     let eb_l: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][PAD..PAD + n]);
     blocks!(n, |i, T| {

@@ -447,7 +447,7 @@ pub struct Workspace {
     pub(crate) bu22: AVec,
     pub(crate) ra: AVec,
     pub(crate) rq: AVec,
-    /// `1/A` and `r^beta1` (kept by [`kernel_pass_keep`] only)
+    /// `1/A` and `r^beta1` (kept by [`kernel_pass_range`] only)
     pub(crate) ia: AVec,
     pub(crate) p: AVec,
 }
@@ -689,18 +689,24 @@ pub(crate) fn kernel_pass(
     kernel_pass_impl::<false>(s, ws, step, a, q)
 }
 
-/// [`kernel_pass`] that also keeps `1/A` and `r^beta1` of every node, for the adjoint, and
-/// makes no checks: it runs on states the forward sweep checked (recomputed ones are bitwise
-/// the same).
+/// [`kernel_pass`] on nodes `i0..i1` only, node `i0 + j`'s values at index j of the
+/// workspace (bitwise the values of the whole pass), also keeping `1/A` and `r^beta1`, for
+/// the adjoint (its chunks); no checks: it runs on states the forward sweep checked
+/// (recomputed ones are bitwise the same).
 #[inline]
-pub(crate) fn kernel_pass_keep(
+pub(crate) fn kernel_pass_range(
     s: &Setup,
     ws: &mut Workspace,
-    step: usize,
     a: &[f64],
     q: &[f64],
-) -> Result<()> {
-    kernel_pass_impl::<true>(s, ws, step, a, q)
+    i0: usize,
+    i1: usize,
+) {
+    if s.sc.beta1 == 0.5 {
+        kernel_pass_with::<SqrtPow, true>(s, ws, a, q, i0..i1);
+    } else {
+        kernel_pass_with::<GeneralPow, true>(s, ws, a, q, i0..i1);
+    }
 }
 
 #[inline(always)]
@@ -712,9 +718,9 @@ fn kernel_pass_impl<const KEEP: bool>(
     q: &[f64],
 ) -> Result<()> {
     let ok = if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, KEEP>(s, ws, a, q)
+        kernel_pass_with::<SqrtPow, KEEP>(s, ws, a, q, 0..s.n)
     } else {
-        kernel_pass_with::<GeneralPow, KEEP>(s, ws, a, q)
+        kernel_pass_with::<GeneralPow, KEEP>(s, ws, a, q, 0..s.n)
     };
     if !ok {
         for i in 0..s.n {
@@ -732,21 +738,22 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
     ws: &mut Workspace,
     a: &[f64],
     q: &[f64],
+    r: std::ops::Range<usize>,
 ) -> bool {
-    let n = s.n;
+    let n = r.len();
     let (al, kr, b1) = (s.sc.alpha, s.sc.kr, s.sc.beta1);
     let c = &s.nc;
     let mut ok = true;
-    let (a, q) = (&a[..n], &q[..n]);
+    let (a, q) = (&a[r.clone()], &q[r.clone()]);
     let (c_inv_a0, c_k, c_g, c_ca, c_cb, c_e1) = (
-        &c.inv_a0[..n],
-        &c.k[..n],
-        &c.g[..n],
-        &c.ca[..n],
-        &c.cb[..n],
-        &c.e1[..n],
+        &c.inv_a0[r.clone()],
+        &c.k[r.clone()],
+        &c.g[r.clone()],
+        &c.ca[r.clone()],
+        &c.cb[r.clone()],
+        &c.e1[r.clone()],
     );
-    let lim = &s.lim_h[..n];
+    let lim = &s.lim_h[r];
     let (f2, b2, h21s, h22, bu21, bu22) = (
         &mut ws.f2[..n],
         &mut ws.b2[..n],
