@@ -180,10 +180,39 @@ impl Vessel {
 
     /// Pressure `Pext + psi(A)` at every node for the areas `a`.
     pub fn pressure(&self, a: &[f64]) -> Vec<f64> {
-        a.iter()
-            .zip(self.a0.iter().zip(&self.beta0))
-            .map(|(a, (a0, b0))| self.pext + crate::wall_law::psi(*a, *a0, *b0, self.beta1))
-            .collect()
+        let mut out = vec![0.0; a.len()];
+        self.pressure_into(a, &mut out);
+        out
+    }
+
+    /// The pressure of every row of `area` (row-major, rows of one value per node), in one
+    /// vector of the same shape: bitwise [`Vessel::pressure`] of each row.
+    pub fn pressure_rows(&self, area: &[f64]) -> Vec<f64> {
+        let mut out = Vec::with_capacity(area.len());
+        crate::history::pages::advise_huge_pages(&mut out);
+        out.resize(area.len(), 0.0);
+        let n = self.a0.len();
+        for (row, o) in area.chunks(n).zip(out.chunks_mut(n)) {
+            self.pressure_into(row, o);
+        }
+        out
+    }
+
+    /// [`Vessel::pressure`] into `out` (the power chosen once, not per node: see
+    /// `wall_law::pow_b1`; the square-root loop vectorizes).
+    fn pressure_into(&self, a: &[f64], out: &mut [f64]) {
+        let n = a.len().min(out.len()).min(self.a0.len());
+        let (a, out, a0, b0) = (&a[..n], &mut out[..n], &self.a0[..n], &self.beta0[..n]);
+        let pext = self.pext;
+        if self.beta1 == 0.5 {
+            for i in 0..n {
+                out[i] = pext + b0[i] * ((a[i] / a0[i]).sqrt() - 1.0);
+            }
+        } else {
+            for i in 0..n {
+                out[i] = pext + crate::wall_law::psi(a[i], a0[i], b0[i], self.beta1);
+            }
+        }
     }
 }
 

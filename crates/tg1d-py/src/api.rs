@@ -264,10 +264,7 @@ impl PyVessel {
                 format!("must have shape ({n},) or (k, {n}); got {:?}", a.shape),
             ));
         }
-        let p: Vec<f64> =
-            a.v.chunks(n)
-                .flat_map(|row| self.inner.pressure(row))
-                .collect();
+        let p = self.inner.pressure_rows(&a.v);
         Ok(shaped(py, p, &a.shape))
     }
 
@@ -1183,12 +1180,7 @@ impl PyProblem {
         let (tr, pressure) = py
             .detach(|| -> tg1d_core::Result<(Trajectory, Vec<f64>)> {
                 let tr = forward::simulate(p, every)?;
-                let n = tr.n_nodes;
-                let pressure: Vec<f64> = tr
-                    .area
-                    .chunks(n)
-                    .flat_map(|row| p.vessel.pressure(row))
-                    .collect();
+                let pressure = p.vessel.pressure_rows(&tr.area);
                 Ok((tr, pressure))
             })
             .py()?;

@@ -1030,6 +1030,9 @@ pub fn simulate_setup(s: &Setup, every: usize) -> Result<Trajectory> {
         flux: Vec::with_capacity(n_keep * n),
         n_nodes: n,
     };
+    // (fresh pages for tens of megabytes: huge ones, see history::pages)
+    crate::history::pages::advise_huge_pages(&mut tr.area);
+    crate::history::pages::advise_huge_pages(&mut tr.flux);
     // aligned storage, as in the gradient's sweeps (see simd::AVec)
     let (mut a, mut q) = (AVec::from_slice(&s.a_init), AVec::from_slice(&s.q_init));
     s.check_state(0, &a, &q)?;

@@ -174,6 +174,34 @@ impl PageBuf {
     }
 }
 
+/// Ask for transparent huge pages for the spare capacity of `v` (a large output buffer about
+/// to be filled, such as a trajectory): one page fault per 2 MiB instead of per 4 KiB when it
+/// is first written. Only whole pages inside the allocation are advised; a hint without effect
+/// on contents, and nothing elsewhere than Linux or below 2 MiB.
+pub(crate) fn advise_huge_pages(v: &mut Vec<f64>) {
+    #[cfg(target_os = "linux")]
+    {
+        let bytes = v.capacity() * std::mem::size_of::<f64>();
+        if bytes < HUGE {
+            return;
+        }
+        let start = v.as_mut_ptr() as usize;
+        let page = 4096;
+        let lo = start.div_ceil(page) * page;
+        let hi = (start + bytes) / page * page;
+        if hi > lo {
+            // SAFETY: [lo, hi) is a page-aligned range inside the vector's own allocation
+            // (rounded inwards); madvise(MADV_HUGEPAGE) changes no contents and no mapping, it
+            // only lets the kernel back the range with huge pages.
+            unsafe {
+                libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = v;
+}
+
 #[cfg(target_os = "linux")]
 fn map_zeroed(len: usize) -> Option<Mem> {
     let bytes = len.checked_mul(std::mem::size_of::<f64>())?;
