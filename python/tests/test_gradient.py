@@ -77,3 +77,21 @@ def test_scalars(spec7, obs33, name, rel):
     h = 1e-5 * x
     fd = cd(lambda s: spec7.with_params(**{name: x + s}).misfit(obs33).J, h)
     assert float(g[name]) == pytest.approx(fd, rel=rel)
+
+
+def test_snapshot_buffer_reuse_and_release_change_nothing(spec7, truth, obs33):
+    # the thread keeps its last gradient's snapshot buffer for the next one: a buffer holding
+    # another problem's states, or a fresh one after a release, gives the same bits
+    other = truth.estimation_problem(3.1e5)
+    J0, g0 = spec7.gradient(obs33, wrt=["beta", "area0"])
+    _, g_other = other.gradient(obs33, wrt=["beta", "area0"])
+    assert float(g_other["beta"]) != float(g0["beta"])
+    J1, g1 = spec7.gradient(obs33, wrt=["beta", "area0"])
+    assert tg1d.release_snapshot_buffer() is None
+    J2, g2 = spec7.gradient(obs33, wrt=["beta", "area0"])
+    tg1d.release_snapshot_buffer()
+    tg1d.release_snapshot_buffer()  # nothing held: a no-op
+    for J, g in [(J1, g1), (J2, g2)]:
+        assert J == J0
+        assert float(g["beta"]) == float(g0["beta"])
+        assert np.array_equal(g["area0"], g0["area0"])

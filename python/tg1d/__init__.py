@@ -40,6 +40,7 @@ from ._tg1d import (
     Windkessel,
     __version__,
     reference_truth,
+    release_snapshot_buffer,
 )
 from ._result import EstimateResult, estimate, estimate_batch, load_result
 from .study import run_study, study_row
@@ -74,6 +75,8 @@ __all__ = [
     "CFL_LIMIT",
     "DEFAULT_FRICTION",
     "PARAM_NAMES",
+    # memory
+    "release_snapshot_buffer",
     # errors
     "Tg1dError",
     "InputError",

@@ -2104,6 +2104,17 @@ pub fn run_study<'py>(
     Ok(d)
 }
 
+/// Give this thread's spare snapshot buffer back to the system. Each thread keeps the snapshot
+/// buffer of its last gradient (up to 64 MiB) so that the next gradient of the same size, as an
+/// optimizer asks for, costs no fresh pages; call this when no more gradients are coming and
+/// the memory matters.
+#[pyfunction]
+pub fn release_snapshot_buffer(py: Python<'_>) {
+    // (no GIL release: the buffer belongs to the calling thread, where gradients run too)
+    let _ = py;
+    adjoint::release_snapshot_buffer();
+}
+
 /// Register the classes, functions and constants.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVessel>()?;
@@ -2123,6 +2134,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(pyo3::wrap_pyfunction!(study_row, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(run_study, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(_from_json, m)?)?;
+    m.add_function(pyo3::wrap_pyfunction!(release_snapshot_buffer, m)?)?;
     m.add("PARAM_NAMES", PyTuple::new(m.py(), PARAM_NAMES)?)?;
     m.add("BETA_TRUE", reference::BETA_TRUE)?;
     m.add("BETA_START", reference::BETA_START)?;
