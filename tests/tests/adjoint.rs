@@ -141,24 +141,24 @@ fn dot_product_for_every_block_remainder() {
 fn dot_product_across_the_chunks_of_the_backward_step() {
     // (the time step scaled with the mesh, at the CFL number of 24 elements and 2e-5)
     let dt = |n_el: usize| 2e-5 * 24.0 / n_el as f64;
-    for n_el in [128, 129, 131, 257, 390] {
-        let p = small_problem_dt(0.5, Ends::FluxPressure, 120, n_el, dt(n_el));
+    let cases = [
+        (128, 0.5, Ends::FluxPressure),
+        (129, 0.5, Ends::FluxPressure),
+        (131, 0.5, Ends::FluxPressure),
+        (257, 0.5, Ends::FluxPressure),
+        (258, 0.6, Ends::AreaFlux),
+        (390, 0.5, Ends::FluxPressure),
+    ];
+    for (n_el, beta1, ends) in cases {
+        let p = small_problem_dt(beta1, ends, 120, n_el, dt(n_el));
         let obs = small_observations(&p);
         let g = gradient(&p, &obs, None).unwrap().1;
         let (tl, ad, rel) = tangent_and_adjoint(&p, &obs, &g, 5);
         assert!(
             rel <= 1e-12,
-            "{n_el} elements: TL {tl:e} adjoint {ad:e} rel {rel:e}"
+            "{n_el} elements, beta1 {beta1}: TL {tl:e} adjoint {ad:e} rel {rel:e}"
         );
     }
-    let p = small_problem_dt(0.6, Ends::AreaFlux, 120, 258, dt(258));
-    let obs = small_observations(&p);
-    let g = gradient(&p, &obs, None).unwrap().1;
-    let (tl, ad, rel) = tangent_and_adjoint(&p, &obs, &g, 6);
-    assert!(
-        rel <= 1e-12,
-        "258 elements, beta1 0.6: TL {tl:e} adjoint {ad:e} rel {rel:e}"
-    );
 }
 
 #[test]
