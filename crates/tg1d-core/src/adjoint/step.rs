@@ -86,7 +86,7 @@ impl AdjWorkspace {
             fwd: Workspace::new(n.min(CHUNK + 1)),
             ga: AVec::zeros(n),
             gq: AVec::zeros(n),
-            eb: ElemBars::new(n),
+            eb: ElemBars::new(),
         }
     }
 }
@@ -303,17 +303,40 @@ const PAD: usize = 4;
 ///
 /// (One fused pass, the bars of four elements going to their nodes through a lane shift in
 /// registers, was measured 30 % slower: the 16 AVX2 registers spill.)
+///
+/// The 12 arrays lie in one buffer [`STRIDE`] entries apart, a constant: the passes address
+/// all of them from one register (the offsets fold into the instructions), instead of 12
+/// pointers that the 16 general registers cannot hold beside the others.
 #[derive(Clone, Debug)]
 pub(crate) struct ElemBars {
-    /// `da_l, dq_l, f2_l, b2_l, da_r, dq_r, f2_r, b2_r, h21, h22, bu21, bu22`
-    bars: [AVec; 12],
+    /// `da_l, dq_l, f2_l, b2_l, da_r, dq_r, f2_r, b2_r, h21, h22, bu21, bu22`, bar j at
+    /// `[j STRIDE, (j + 1) STRIDE)`
+    buf: AVec,
 }
 
+/// Entries from one element-bar array to the next: a chunk and its padding, a multiple of four
+/// (alignment), 1088 bytes (the arrays' starts spread over the page offsets, against 4K
+/// aliasing).
+const STRIDE: usize = CHUNK + 8;
+
 impl ElemBars {
-    fn new(n: usize) -> ElemBars {
-        let len = n.min(CHUNK + 1) + PAD;
+    fn new() -> ElemBars {
         ElemBars {
-            bars: std::array::from_fn(|_| AVec::zeros(len)),
+            buf: AVec::zeros(12 * STRIDE),
+        }
+    }
+
+    /// Set entry k of every bar array.
+    fn set_all(&mut self, k: usize, v: f64) {
+        for j in 0..12 {
+            self.buf[j * STRIDE + k] = v;
+        }
+    }
+
+    /// Copy entry `from` of every bar array to entry `to`.
+    fn copy_all(&mut self, from: usize, to: usize) {
+        for j in 0..12 {
+            self.buf[j * STRIDE + to] = self.buf[j * STRIDE + from];
         }
     }
 }
@@ -343,9 +366,7 @@ fn assembly_and_kernel_vjp(
     let n = s.n;
     let m = n - 1;
     // the left element of node 0: none
-    for b in w.eb.bars.iter_mut() {
-        b[PAD - 1] = 0.0;
-    }
+    w.eb.set_all(PAD - 1, 0.0);
     let mut e0 = 0;
     while e0 < m {
         let e1 = (e0 + CHUNK).min(m);
@@ -355,9 +376,7 @@ fn assembly_and_kernel_vjp(
         // nodes e0..e1, and the last node with the last chunk
         let i1 = if e1 == m {
             // the right element of the last node: none
-            for b in w.eb.bars.iter_mut() {
-                b[PAD + m - e0] = 0.0;
-            }
+            w.eb.set_all(PAD + m - e0, 0.0);
             n
         } else {
             e1
@@ -368,9 +387,7 @@ fn assembly_and_kernel_vjp(
             node_pass::<false>(s, w, a, q, abar, qbar, acc, e0, i1);
         }
         // the last element of this chunk is the left element of the next chunk's first node
-        for b in w.eb.bars.iter_mut() {
-            b[PAD - 1] = b[PAD - 1 + e1 - e0];
-        }
+        w.eb.copy_all(PAD - 1 + e1 - e0, PAD - 1);
         e0 = e1;
     }
 }
@@ -417,26 +434,13 @@ fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize
         bu21: &k.bu21[..m + 1],
         bu22: &k.bu22[..m + 1],
     };
-    let [o0, o1, o2, o3, o4, o5, o6, o7, o8, o9, o10, o11] = &mut w.eb.bars;
-    // element e0 + j is written at j + PAD
-    let out: [&mut [f64]; 12] = [
-        &mut o0[PAD..PAD + m],
-        &mut o1[PAD..PAD + m],
-        &mut o2[PAD..PAD + m],
-        &mut o3[PAD..PAD + m],
-        &mut o4[PAD..PAD + m],
-        &mut o5[PAD..PAD + m],
-        &mut o6[PAD..PAD + m],
-        &mut o7[PAD..PAD + m],
-        &mut o8[PAD..PAD + m],
-        &mut o9[PAD..PAD + m],
-        &mut o10[PAD..PAD + m],
-        &mut o11[PAD..PAD + m],
-    ];
-    blocks!(m, |e, T| {
+    // element e0 + e of bar j at j STRIDE + PAD + e (m <= CHUNK: the compiler sees the
+    // stores in bounds)
+    let out = &mut w.eb.buf[..12 * STRIDE];
+    blocks!(m.min(CHUNK), |e, T| {
         let b = element_bar::<T>(e, &x);
         for j in 0..12 {
-            b[j].store(out[j], e);
+            b[j].store(out, j * STRIDE + PAD + e);
         }
     });
 }
@@ -527,10 +531,12 @@ fn node_pass<const B1: bool>(
     };
     // node i0 + j: its left element's `_r` part at [j - 1 + PAD], its right element's `_l`
     // part at [j + PAD]
-    let eb_r: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][PAD - 1..PAD - 1 + n]);
-    let eb_l: [&[f64]; 12] = std::array::from_fn(|j| &w.eb.bars[j][PAD..PAD + n]);
-    blocks!(n, |i, T| {
-        let two = |r: usize, l: usize| T::load(eb_r[r], i) + T::load(eb_l[l], i);
+    let eb = &w.eb.buf[..12 * STRIDE];
+    // (n <= CHUNK + 1: the compiler sees the loads in bounds)
+    blocks!(n.min(CHUNK + 1), |i, T| {
+        let two = |r: usize, l: usize| {
+            T::load(eb, r * STRIDE + PAD - 1 + i) + T::load(eb, l * STRIDE + PAD + i)
+        };
         let kb = KernelBar {
             f2: two(6, 2),
             b2: two(7, 3),
