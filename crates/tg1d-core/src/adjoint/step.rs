@@ -3,8 +3,8 @@
 use super::kernel::{kernel_vjp, ConstBar, KernelBar, NodeConst};
 use crate::error::Result;
 use crate::forward::{
-    boundary_system, kernel_pass_range, solve2x2_transpose, windkessel_row_jac, BcKind, Setup,
-    Side, Workspace,
+    boundary_system, kernel_pass_range, solve2x2_transpose, windkessel_row_jac, BcKind, KernelOut,
+    Setup, Side,
 };
 use crate::simd::{blocks, AVec, Real};
 use crate::wall_law::{self, characteristics_vjp, NIN};
@@ -73,17 +73,32 @@ impl GradAcc {
 /// Scratch of the reverse step.
 #[derive(Clone, Debug)]
 pub(crate) struct AdjWorkspace {
-    pub fwd: Workspace,
     ga: AVec,
     gq: AVec,
+    /// the kernel of one chunk: `f2, b2, h21, h22, bu21, bu22, 1/A, r^beta1` [`KSTRIDE`]
+    /// entries apart (one register addresses them all, as for [`ElemBars`])
+    kern: AVec,
     eb: ElemBars,
 }
+
+/// Entries from one chunk-kernel array to the next (the chunk's nodes, a multiple of four;
+/// 1056 bytes: the starts spread over the page offsets).
+const KSTRIDE: usize = CHUNK + 4;
+
+/// The chunk kernel's arrays, in the order of [`KernelOut`].
+const K_F2: usize = 0;
+const K_B2: usize = KSTRIDE;
+const K_H21: usize = 2 * KSTRIDE;
+const K_H22: usize = 3 * KSTRIDE;
+const K_BU21: usize = 4 * KSTRIDE;
+const K_BU22: usize = 5 * KSTRIDE;
+const K_IA: usize = 6 * KSTRIDE;
+const K_P: usize = 7 * KSTRIDE;
 
 impl AdjWorkspace {
     pub fn new(n: usize) -> AdjWorkspace {
         AdjWorkspace {
-            // the kernel of one chunk
-            fwd: Workspace::new(n.min(CHUNK + 1)),
+            kern: AVec::zeros(8 * KSTRIDE),
             ga: AVec::zeros(n),
             gq: AVec::zeros(n),
             eb: ElemBars::new(),
@@ -371,7 +386,11 @@ fn assembly_and_kernel_vjp(
     while e0 < m {
         let e1 = (e0 + CHUNK).min(m);
         // the kernel at the chunk's nodes e0..=e1 (node e1 again with the next chunk)
-        kernel_pass_range(s, &mut w.fwd, a, q, e0, e1 + 1);
+        {
+            let mut parts = w.kern.chunks_exact_mut(KSTRIDE);
+            let out = KernelOut(std::array::from_fn(|_| parts.next().expect("8 parts")));
+            kernel_pass_range(s, out, a, q, e0, e1 + 1);
+        }
         element_bars(s, w, q, e0, e1);
         // nodes e0..e1, and the last node with the last chunk
         let i1 = if e1 == m {
@@ -402,12 +421,8 @@ struct ElemIn<'a> {
     ga: &'a [f64],
     gq: &'a [f64],
     q: &'a [f64],
-    f2: &'a [f64],
-    b2: &'a [f64],
-    h21: &'a [f64],
-    h22: &'a [f64],
-    bu21: &'a [f64],
-    bu22: &'a [f64],
+    /// the chunk's kernel (see [`AdjWorkspace::kern`]), node `e0 + j` at `K_* + j`
+    kern: &'a [f64],
 }
 
 /// Pass 1: the adjoint of the element-by-element assembly of `forward::assemble_rhs`, from
@@ -417,7 +432,6 @@ struct ElemIn<'a> {
 fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize) {
     let m = e1 - e0;
     let (el, nd) = (e0..e1, e0..e1 + 1);
-    let k = &w.fwd;
     let x = ElemIn {
         dt: s.dt,
         ih: &s.ih[el.clone()],
@@ -426,13 +440,7 @@ fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize
         ga: &w.ga[nd.clone()],
         gq: &w.gq[nd.clone()],
         q: &q[nd.clone()],
-        // (the chunk's kernel: node e0 + j at j)
-        f2: &k.f2[..m + 1],
-        b2: &k.b2[..m + 1],
-        h21: &k.h21[..m + 1],
-        h22: &k.h22[..m + 1],
-        bu21: &k.bu21[..m + 1],
-        bu22: &k.bu22[..m + 1],
+        kern: &w.kern[..8 * KSTRIDE],
     };
     // element e0 + e of bar j at j STRIDE + PAD + e (m <= CHUNK: the compiler sees the
     // stores in bounds)
@@ -497,7 +505,7 @@ fn node_pass<const B1: bool>(
 ) {
     let n = i1 - i0;
     let r = i0..i1;
-    let k = &w.fwd;
+    let k = &w.kern[..8 * KSTRIDE];
     let c = &s.nc;
     let x = NodeIn {
         alpha: s.sc.alpha,
@@ -505,8 +513,8 @@ fn node_pass<const B1: bool>(
         beta1: s.sc.beta1,
         a: &a[r.clone()],
         q: &q[r.clone()],
-        ia: &k.ia[..n],
-        p: &k.p[..n],
+        ia: &k[K_IA..K_IA + n],
+        p: &k[K_P..K_P + n],
         a0: &s.a0[r.clone()],
         inv_a0: &c.inv_a0[r.clone()],
         k: &c.k[r.clone()],
@@ -571,14 +579,15 @@ fn element_bar<T: Real>(e: usize, x: &ElemIn) -> [T; 12] {
     let (ia, ib) = (e, e + 1);
     let (gaa, gab, gqa, gqb) = (ld(x.ga, ia), ld(x.ga, ib), ld(x.gq, ia), ld(x.gq, ib));
     let (ih, h3, h6) = (ld(x.ih, e), ld(x.h3, e), ld(x.h6, e));
-    let (b2a, b2b) = (ld(x.b2, ia), ld(x.b2, ib));
+    let k = |off: usize, i: usize| ld(x.kern, off + i);
+    let (b2a, b2b) = (k(K_B2, ia), k(K_B2, ib));
     // the element's forward quantities (sums, not means)
-    let s21 = ld(x.h21, ia) + ld(x.h21, ib);
-    let s22 = ld(x.h22, ia) + ld(x.h22, ib);
-    let t21 = ld(x.bu21, ia) + ld(x.bu21, ib);
-    let t22 = ld(x.bu22, ia) + ld(x.bu22, ib);
+    let s21 = k(K_H21, ia) + k(K_H21, ib);
+    let s22 = k(K_H22, ia) + k(K_H22, ib);
+    let t21 = k(K_BU21, ia) + k(K_BU21, ib);
+    let t22 = k(K_BU22, ia) + k(K_BU22, ib);
     let dq = ld(x.q, ib) - ld(x.q, ia);
-    let df2 = ld(x.f2, ib) - ld(x.f2, ia);
+    let df2 = k(K_F2, ib) - k(K_F2, ia);
     let v1 = dq * ih;
     let v2 = df2.mul_add(ih, half * (b2a + b2b));
     let zfac = sp(0.25 * dt * dt).mul_add(t22, sp(-dt));

@@ -696,16 +696,36 @@ pub(crate) fn kernel_pass(
 #[inline]
 pub(crate) fn kernel_pass_range(
     s: &Setup,
-    ws: &mut Workspace,
+    out: KernelOut<'_>,
     a: &[f64],
     q: &[f64],
     i0: usize,
     i1: usize,
 ) {
     if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, true>(s, ws, a, q, i0..i1);
+        kernel_pass_with::<SqrtPow, true>(s, out, a, q, i0..i1);
     } else {
-        kernel_pass_with::<GeneralPow, true>(s, ws, a, q, i0..i1);
+        kernel_pass_with::<GeneralPow, true>(s, out, a, q, i0..i1);
+    }
+}
+
+/// Where a kernel pass writes: `f2, b2, h21, h22, bu21, bu22, 1/A, r^beta1` (the last two only
+/// when it keeps them), node `i0 + j` at index j.
+pub(crate) struct KernelOut<'a>(pub [&'a mut [f64]; 8]);
+
+impl Workspace {
+    /// The workspace's kernel arrays as a [`KernelOut`].
+    fn kernel_out(&mut self) -> KernelOut<'_> {
+        KernelOut([
+            &mut self.f2,
+            &mut self.b2,
+            &mut self.h21,
+            &mut self.h22,
+            &mut self.bu21,
+            &mut self.bu22,
+            &mut self.ia,
+            &mut self.p,
+        ])
     }
 }
 
@@ -718,9 +738,9 @@ fn kernel_pass_impl<const KEEP: bool>(
     q: &[f64],
 ) -> Result<()> {
     let ok = if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, KEEP>(s, ws, a, q, 0..s.n)
+        kernel_pass_with::<SqrtPow, KEEP>(s, ws.kernel_out(), a, q, 0..s.n)
     } else {
-        kernel_pass_with::<GeneralPow, KEEP>(s, ws, a, q, 0..s.n)
+        kernel_pass_with::<GeneralPow, KEEP>(s, ws.kernel_out(), a, q, 0..s.n)
     };
     if !ok {
         for i in 0..s.n {
@@ -735,7 +755,7 @@ fn kernel_pass_impl<const KEEP: bool>(
 #[inline(always)]
 fn kernel_pass_with<P: PowB1, const KEEP: bool>(
     s: &Setup,
-    ws: &mut Workspace,
+    out: KernelOut<'_>,
     a: &[f64],
     q: &[f64],
     r: std::ops::Range<usize>,
@@ -754,15 +774,16 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
         &c.e1[r.clone()],
     );
     let lim = &s.lim_h[r];
+    let [f2, b2, h21s, h22, bu21, bu22, kia, kp] = out.0;
     let (f2, b2, h21s, h22, bu21, bu22) = (
-        &mut ws.f2[..n],
-        &mut ws.b2[..n],
-        &mut ws.h21[..n],
-        &mut ws.h22[..n],
-        &mut ws.bu21[..n],
-        &mut ws.bu22[..n],
+        &mut f2[..n],
+        &mut b2[..n],
+        &mut h21s[..n],
+        &mut h22[..n],
+        &mut bu21[..n],
+        &mut bu22[..n],
     );
-    let (kia, kp) = (&mut ws.ia[..n], &mut ws.p[..n]);
+    let (kia, kp) = (&mut kia[..n], &mut kp[..n]);
     for i in 0..n {
         let (ai, qi) = (a[i], q[i]);
         let ia = 1.0 / ai;
