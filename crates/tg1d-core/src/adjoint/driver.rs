@@ -92,15 +92,17 @@ fn prefetch(v: &[f64]) {
 /// Whether the first sweep writes its snapshots with streaming stores ([`PageBuf::stream_from`],
 /// a copy from the working state) rather than stepping straight into their slots: for
 /// snapshot buffers of more than 8 MiB (four times this machine's L2) of states of at least
-/// 4 KiB (256 nodes). Measured (`cargo run --release -p tg1d-benches --bin split -- N STEPS`,
-/// the first sweep in forwards, plain -> streaming): N = 1024, 1000 steps 1.25 -> 1.09, 2000
-/// steps 1.23 -> 1.10; N = 512, 2000 steps 1.24 -> 1.12; N = 256, 8000 steps 1.31 -> 1.14;
-/// N = 1024, 250 and 500 steps the same either way. States of N = 128 came back slower in the
-/// backward sweep (4000 steps: 1.39 -> 1.55 forwards), whatever the length. Results are
-/// bitwise the same either way.
+/// 4 KiB (256 nodes), and for any buffer of more than 32 MiB. Measured (`cargo run --release
+/// -p tg1d-benches --bin split -- N STEPS`, the first sweep in forwards, plain -> streaming):
+/// N = 1024, 1000 steps 1.25 -> 1.09, 2000 steps 1.23 -> 1.10; N = 512, 2000 steps 1.24 ->
+/// 1.12; N = 256, 8000 steps 1.22-1.31 -> 1.11-1.14; N = 128, 30 000 steps (63 MB) 1.42 ->
+/// 1.11, 16 000 steps (34 MB) 1.17 -> 1.11; N = 1024, 250 and 500 steps and N = 128, 8000 steps
+/// (17 MB) the same either way; N = 128, 4000 steps (8 MB): slower (the backward sweep 1.27 ->
+/// 1.37). Results are bitwise the same either way.
 fn streams(slots_used: usize, n_nodes: usize) -> bool {
     let state = state_bytes(n_nodes);
-    state >= 4096 && slots_used.saturating_mul(state) > 8 << 20
+    let bytes = slots_used.saturating_mul(state);
+    (state >= 4096 && bytes > 8 << 20) || bytes > 32 << 20
 }
 
 /// Offset of the flux part of a stored state of n nodes: the area at `[0, n)`, the flux at
