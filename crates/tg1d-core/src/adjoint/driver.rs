@@ -48,8 +48,12 @@ pub struct GradientRun {
     /// [`state_parts`]), one allocation (grown as slots are first filled, in slot order)
     slots: PageBuf,
     /// copy stored states with streaming stores instead of stepping into their slots (see
-    /// [`streams`])
+    /// [`streams`]; chosen at each first sweep)
     stream: bool,
+    /// `set_streaming_stores`'s choice, if any
+    stream_choice: Option<bool>,
+    /// the snapshot buffer is fresh from the system (not yet written)
+    slots_fresh: bool,
     work: AVec,
     next: AVec,
     /// `Some(k)`: the working state is the content of slot k (restored, or stepped into it,
@@ -98,7 +102,10 @@ fn prefetch(v: &[f64]) {
 /// 1.12; N = 256, 8000 steps 1.22-1.31 -> 1.11-1.14; N = 128, 30 000 steps (63 MB) 1.42 ->
 /// 1.11, 16 000 steps (34 MB) 1.17 -> 1.11; N = 1024, 250 and 500 steps and N = 128, 8000 steps
 /// (17 MB) the same either way; N = 128, 4000 steps (8 MB): slower (the backward sweep 1.27 ->
-/// 1.37). Results are bitwise the same either way.
+/// 1.37). Only into a buffer whose pages are in (a thread's spare, or a run's second sweep):
+/// into fresh pages, which the kernel zeroes as they are first written, streaming stores were
+/// slower (N = 128, 200 000 steps: first sweep 1.36-1.39 -> 1.56). Results are bitwise the
+/// same either way.
 fn streams(slots_used: usize, n_nodes: usize) -> bool {
     let state = state_bytes(n_nodes);
     let bytes = slots_used.saturating_mul(state);
@@ -175,7 +182,9 @@ impl GradientRun {
             .unwrap_or(schedule.actions.len());
         Ok(GradientRun {
             slots: PageBuf::zeros(0),
-            stream: streams(schedule.max_slots_used, n),
+            stream: false,
+            stream_choice: None,
+            slots_fresh: true,
             cur: None,
             work: AVec::zeros(2 * flux_offset(n)),
             next: AVec::zeros(2 * flux_offset(n)),
@@ -195,7 +204,7 @@ impl GradientRun {
     /// the sizes (the default is chosen from them, see the performance notes): for tests and
     /// measurements, the results are bitwise the same.
     pub fn set_streaming_stores(&mut self, on: bool) {
-        self.stream = on;
+        self.stream_choice = Some(on);
     }
 
     /// Memory and recomputation figures.
@@ -224,6 +233,7 @@ impl GradientRun {
         if self.slots.len() < need {
             std::mem::replace(&mut self.slots, PageBuf::zeros(0)).give_back();
             self.slots = PageBuf::take(need);
+            self.slots_fresh = self.slots.is_fresh();
         }
     }
 
@@ -313,6 +323,10 @@ impl GradientRun {
         }
         self.cur = None;
         self.ensure_slots();
+        let (slots_used, n_nodes) = (self.schedule.max_slots_used, n);
+        self.stream = self
+            .stream_choice
+            .unwrap_or_else(|| streams(slots_used, n_nodes) && !self.slots_fresh);
         let mut idx = 0;
         while idx < self.split {
             let act = self.schedule.actions[idx];
@@ -347,6 +361,8 @@ impl GradientRun {
                 self.final_area.extend_from_slice(an);
             }
         }
+        // (the buffer's pages are in now)
+        self.slots_fresh = false;
         let m = self.op.finish()?;
         self.misfit = Some(m);
         Ok(m)

@@ -41,6 +41,8 @@ pub(crate) struct PageBuf {
     len: usize,
     /// streaming stores issued since the last fence (see [`PageBuf::stream_from`])
     unfenced: Cell<bool>,
+    /// straight from the system, never written (not a thread's spare)
+    fresh: bool,
 }
 
 enum Mem {
@@ -71,6 +73,7 @@ impl PageBuf {
                     mem,
                     len,
                     unfenced: Cell::new(false),
+                    fresh: true,
                 };
             }
         }
@@ -78,6 +81,7 @@ impl PageBuf {
             mem: Mem::Heap(AVec::zeros(len)),
             len,
             unfenced: Cell::new(false),
+            fresh: true,
         }
     }
 
@@ -140,9 +144,18 @@ impl PageBuf {
     pub fn take(len: usize) -> PageBuf {
         let spare = SPARE.try_with(|s| s.borrow_mut().take()).ok().flatten();
         match spare {
-            Some(b) if b.len() >= len => b,
+            Some(mut b) if b.len() >= len => {
+                b.fresh = false;
+                b
+            }
             _ => PageBuf::zeros(len),
         }
+    }
+
+    /// Whether the memory came straight from the system and has not been handed out again as
+    /// a spare: its pages are faulted in (and zeroed by the kernel) as they are first written.
+    pub fn is_fresh(&self) -> bool {
+        self.fresh
     }
 
     /// Keep `self` as this thread's spare buffer if it is at most [`KEEP_BYTES`] and larger
@@ -333,9 +346,11 @@ mod tests {
         let b = PageBuf::take(500);
         assert_eq!(b.as_ptr(), p);
         assert_eq!(b[3], 7.0);
+        assert!(!b.is_fresh());
         b.give_back();
         // a larger one gets fresh zeros, and the small spare is gone
         let big = PageBuf::take(2000);
+        assert!(big.is_fresh());
         assert_ne!(big.as_ptr(), p);
         assert!(big.iter().all(|&x| x == 0.0));
         // another thread has its own (none)
