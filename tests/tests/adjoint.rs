@@ -248,8 +248,9 @@ fn gradient_does_not_depend_on_how_snapshots_are_written_or_what_the_buffer_held
     let other_obs = small_observations(&other);
     for b in [None, Some(budget)] {
         for stream in [None, Some(false), Some(true)] {
-            // fill this thread's spare buffer with another problem's states (same size)
-            let (_, g_other, _) = gradient(&other, &other_obs, None).unwrap();
+            // fill this thread's spare buffer with another problem's states (same size: a
+            // spare is reused only by a run of its size)
+            let (_, g_other, _) = gradient(&other, &other_obs, b).unwrap();
             assert_ne!(g_other, reference.1);
             let got = run(b, stream);
             assert_eq!(got.0, reference.0, "J, budget {b:?}, streaming {stream:?}");

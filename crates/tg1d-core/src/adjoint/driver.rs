@@ -225,9 +225,9 @@ impl GradientRun {
         self.schedule.actions.capacity() * std::mem::size_of::<Action>()
     }
 
-    /// The snapshot buffer, every slot the schedule uses: the thread's spare buffer when large
-    /// enough (see `history::pages`; every slot is written before it is read), fresh pages from
-    /// the system otherwise.
+    /// The snapshot buffer, every slot the schedule uses: the thread's spare buffer when it has
+    /// this size (see `history::pages`; every slot is written before it is read), fresh pages
+    /// from the system otherwise.
     fn ensure_slots(&mut self) {
         let need = self.schedule.max_slots_used * self.work.len();
         if self.slots.len() < need {
@@ -494,7 +494,7 @@ impl GradientRun {
 }
 
 /// Give the calling thread's spare snapshot buffer back to the system. Each thread keeps the
-/// snapshot buffer of its last gradient (up to 64 MiB) for the next one, which then costs no
+/// snapshot buffer of its last gradient (up to 64 MiB) for a next one of the same size, which costs no
 /// fresh pages (an optimizer asks for one gradient after another of the same size); call this
 /// when no more gradients are coming and the memory matters.
 pub fn release_snapshot_buffer() {

@@ -139,12 +139,14 @@ impl PageBuf {
         }
     }
 
-    /// At least `len` entries, contents unspecified: the thread's spare buffer when it is large
-    /// enough, fresh zeroed pages otherwise (the spare, too small, is then released).
+    /// `len` entries, contents unspecified: the thread's spare buffer when it has exactly this
+    /// size (an optimizer's gradients all do), fresh zeroed pages otherwise (the spare is then
+    /// released: a larger one would hold more memory than the run accounts for, and than its
+    /// memory budget allows).
     pub fn take(len: usize) -> PageBuf {
         let spare = SPARE.try_with(|s| s.borrow_mut().take()).ok().flatten();
         match spare {
-            Some(mut b) if b.len() >= len => {
+            Some(mut b) if b.len() == len => {
                 b.fresh = false;
                 b
             }
@@ -158,18 +160,14 @@ impl PageBuf {
         self.fresh
     }
 
-    /// Keep `self` as this thread's spare buffer if it is at most [`KEEP_BYTES`] and larger
-    /// than the spare already kept; release it otherwise.
+    /// Keep `self` as this thread's spare buffer (in place of an earlier one: the last
+    /// gradient's size is the likely next one) if it is at most [`KEEP_BYTES`]; release it
+    /// otherwise.
     pub fn give_back(self) {
         if self.len == 0 || self.len * std::mem::size_of::<f64>() > KEEP_BYTES {
             return;
         }
-        let _ = SPARE.try_with(|s| {
-            let mut s = s.borrow_mut();
-            if s.as_ref().map_or(true, |k| k.len() < self.len) {
-                *s = Some(self);
-            }
-        });
+        let _ = SPARE.try_with(|s| *s.borrow_mut() = Some(self));
     }
 
     /// Release this thread's spare buffer (the memory goes back to the system).
@@ -342,13 +340,19 @@ mod tests {
         b[3] = 7.0;
         let p = b.as_ptr();
         b.give_back();
-        // a smaller or equal request gets the same memory back, as it was
-        let b = PageBuf::take(500);
+        // a request of the same size gets the same memory back, as it was
+        let b = PageBuf::take(1000);
         assert_eq!(b.as_ptr(), p);
         assert_eq!(b[3], 7.0);
         assert!(!b.is_fresh());
         b.give_back();
-        // a larger one gets fresh zeros, and the small spare is gone
+        // a smaller one gets fresh zeros (the spare would hold more than asked for), and the
+        // spare is gone
+        let small = PageBuf::take(500);
+        assert!(small.is_fresh() && small.len() == 500);
+        assert!(small.iter().all(|&x| x == 0.0));
+        assert!(SPARE.with(|s| s.borrow().is_none()));
+        // so does a larger one
         let big = PageBuf::take(2000);
         assert!(big.is_fresh());
         assert_ne!(big.as_ptr(), p);
