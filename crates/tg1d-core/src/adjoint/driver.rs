@@ -494,9 +494,9 @@ impl GradientRun {
 }
 
 /// Give the calling thread's spare snapshot buffer back to the system. Each thread keeps the
-/// snapshot buffer of its last gradient (up to 64 MiB) for a next one of the same size, which costs no
-/// fresh pages (an optimizer asks for one gradient after another of the same size); call this
-/// when no more gradients are coming and the memory matters.
+/// snapshot buffer of its last gradient (up to 64 MiB) for a next one of the same size, which
+/// then costs no fresh pages (an optimizer asks for one gradient after another of the same
+/// size); call this when no more gradients are coming and the memory matters.
 pub fn release_snapshot_buffer() {
     PageBuf::release_spare();
 }
