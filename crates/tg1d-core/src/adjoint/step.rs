@@ -388,7 +388,11 @@ fn assembly_and_kernel_vjp(
         // the kernel at the chunk's nodes e0..=e1 (node e1 again with the next chunk)
         {
             let mut parts = w.kern.chunks_exact_mut(KSTRIDE);
-            let out = KernelOut(std::array::from_fn(|_| parts.next().expect("8 parts")));
+            let mut part = || parts.next().expect("8 parts of KSTRIDE");
+            let out = KernelOut {
+                k: std::array::from_fn(|_| part()),
+                keep: Some([part(), part()]),
+            };
             kernel_pass_range(s, out, a, q, e0, e1 + 1);
         }
         element_bars(s, w, q, e0, e1);
@@ -411,8 +415,9 @@ fn assembly_and_kernel_vjp(
     }
 }
 
-/// What the element pass reads, every slice cut to its exact length once (element arrays
-/// `N - 1`, node arrays `N`), so that the compiler sees the block loads in bounds.
+/// What the element pass reads for one chunk of elements `e0..e1`, every slice cut to its
+/// exact length once (element arrays `e1 - e0`, node arrays one more), so that the compiler
+/// sees the block loads in bounds.
 struct ElemIn<'a> {
     dt: f64,
     ih: &'a [f64],
@@ -453,7 +458,7 @@ fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize
     });
 }
 
-/// What the node pass reads (slices of length N) ...
+/// What the node pass reads for one chunk of nodes (slices of the chunk's length) ...
 struct NodeIn<'a> {
     alpha: f64,
     kr: f64,
@@ -471,7 +476,7 @@ struct NodeIn<'a> {
     e1: &'a [f64],
 }
 
-/// ... and what it adds to (slices of length N).
+/// ... and what it writes or adds to (the same).
 struct NodeOut<'a> {
     abar: &'a mut [f64],
     qbar: &'a mut [f64],

@@ -447,9 +447,6 @@ pub struct Workspace {
     pub(crate) bu22: AVec,
     pub(crate) ra: AVec,
     pub(crate) rq: AVec,
-    /// `1/A` and `r^beta1` (kept by [`kernel_pass_range`] only)
-    pub(crate) ia: AVec,
-    pub(crate) p: AVec,
 }
 
 impl Workspace {
@@ -465,8 +462,6 @@ impl Workspace {
             bu22: z(),
             ra: z(),
             rq: z(),
-            ia: z(),
-            p: z(),
         }
     }
 }
@@ -686,13 +681,36 @@ pub(crate) fn kernel_pass(
     a: &[f64],
     q: &[f64],
 ) -> Result<()> {
-    kernel_pass_impl::<false>(s, ws, step, a, q)
+    let out = KernelOut {
+        k: [
+            &mut ws.f2,
+            &mut ws.b2,
+            &mut ws.h21,
+            &mut ws.h22,
+            &mut ws.bu21,
+            &mut ws.bu22,
+        ],
+        keep: None,
+    };
+    let ok = if s.sc.beta1 == 0.5 {
+        kernel_pass_with::<SqrtPow, false>(s, out, a, q, 0..s.n)
+    } else {
+        kernel_pass_with::<GeneralPow, false>(s, out, a, q, 0..s.n)
+    };
+    if !ok {
+        for i in 0..s.n {
+            if !s.kernel_ok(i, a[i], q[i], ws.h21[i]) {
+                return Err(s.diagnose_state(step, i, a, q));
+            }
+        }
+    }
+    Ok(())
 }
 
-/// [`kernel_pass`] on nodes `i0..i1` only, node `i0 + j`'s values at index j of the
-/// workspace (bitwise the values of the whole pass), also keeping `1/A` and `r^beta1`, for
-/// the adjoint (its chunks); no checks: it runs on states the forward sweep checked
-/// (recomputed ones are bitwise the same).
+/// [`kernel_pass`] on nodes `i0..i1` only, node `i0 + j`'s values at index j of `out`
+/// (bitwise the values of the whole pass), also keeping `1/A` and `r^beta1` (`out.keep` must
+/// be given), for the adjoint (its chunks); no checks: it runs on states the forward sweep
+/// checked (recomputed ones are bitwise the same).
 #[inline]
 pub(crate) fn kernel_pass_range(
     s: &Setup,
@@ -709,47 +727,11 @@ pub(crate) fn kernel_pass_range(
     }
 }
 
-/// Where a kernel pass writes: `f2, b2, h21, h22, bu21, bu22, 1/A, r^beta1` (the last two only
-/// when it keeps them), node `i0 + j` at index j.
-pub(crate) struct KernelOut<'a>(pub [&'a mut [f64]; 8]);
-
-impl Workspace {
-    /// The workspace's kernel arrays as a [`KernelOut`].
-    fn kernel_out(&mut self) -> KernelOut<'_> {
-        KernelOut([
-            &mut self.f2,
-            &mut self.b2,
-            &mut self.h21,
-            &mut self.h22,
-            &mut self.bu21,
-            &mut self.bu22,
-            &mut self.ia,
-            &mut self.p,
-        ])
-    }
-}
-
-#[inline(always)]
-fn kernel_pass_impl<const KEEP: bool>(
-    s: &Setup,
-    ws: &mut Workspace,
-    step: usize,
-    a: &[f64],
-    q: &[f64],
-) -> Result<()> {
-    let ok = if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, KEEP>(s, ws.kernel_out(), a, q, 0..s.n)
-    } else {
-        kernel_pass_with::<GeneralPow, KEEP>(s, ws.kernel_out(), a, q, 0..s.n)
-    };
-    if !ok {
-        for i in 0..s.n {
-            if !s.kernel_ok(i, a[i], q[i], ws.h21[i]) {
-                return Err(s.diagnose_state(step, i, a, q));
-            }
-        }
-    }
-    Ok(())
+/// Where a kernel pass writes, node `i0 + j` at index j: `f2, b2, h21, h22, bu21, bu22`, and
+/// `1/A, r^beta1` when it keeps them.
+pub(crate) struct KernelOut<'a> {
+    pub k: [&'a mut [f64]; 6],
+    pub keep: Option<[&'a mut [f64]; 2]>,
 }
 
 #[inline(always)]
@@ -774,7 +756,7 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
         &c.e1[r.clone()],
     );
     let lim = &s.lim_h[r];
-    let [f2, b2, h21s, h22, bu21, bu22, kia, kp] = out.0;
+    let [f2, b2, h21s, h22, bu21, bu22] = out.k;
     let (f2, b2, h21s, h22, bu21, bu22) = (
         &mut f2[..n],
         &mut b2[..n],
@@ -783,7 +765,17 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
         &mut bu21[..n],
         &mut bu22[..n],
     );
-    let (kia, kp) = (&mut kia[..n], &mut kp[..n]);
+    // (written only when KEEP, which the adjoint's calls give with `keep`)
+    let (kia, kp): (&mut [f64], &mut [f64]) = match out.keep {
+        Some([kia, kp]) => (&mut kia[..n], &mut kp[..n]),
+        None => {
+            assert!(
+                !KEEP,
+                "kernel_pass_with: KEEP without the arrays to keep in"
+            );
+            (&mut [], &mut [])
+        }
+    };
     for i in 0..n {
         let (ai, qi) = (a[i], q[i]);
         let ia = 1.0 / ai;
