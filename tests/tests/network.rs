@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use tg1d_core::adjoint::{
     gradient, gradient_network, misfit_network, tangent_network, InputVector,
 };
-use tg1d_core::forward::net::simulate_network;
+use tg1d_core::forward::net::{simulate_net_setup, simulate_network};
 use tg1d_core::forward::simulate;
 use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, NetworkSpec};
@@ -656,6 +656,16 @@ fn a_junction_that_cannot_converge_is_a_typed_error_naming_it() {
 /// A random tree of up to 20 vessels: each new vessel starts at the end of a random earlier one
 /// that has fewer than three children; random conditions at the free ends; random parameters.
 fn random_network(seed: u64, n: usize, dt: f64) -> std::result::Result<NetProblem, Tg1dError> {
+    random_network_with(seed, n, dt, None)
+}
+
+/// [`random_network`], every vessel with `beta1` if given.
+fn random_network_with(
+    seed: u64,
+    n: usize,
+    dt: f64,
+    beta1_all: Option<f64>,
+) -> std::result::Result<NetProblem, Tg1dError> {
     let mut rng = Rng::new(seed);
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
     for v in 1..n {
@@ -675,6 +685,7 @@ fn random_network(seed: u64, n: usize, dt: f64) -> std::result::Result<NetProble
             } else {
                 0.4 + 0.3 * rng.uniform()
             };
+            let beta1 = beta1_all.unwrap_or(beta1);
             (
                 names[v].clone(),
                 tapered(
@@ -753,6 +764,54 @@ proptest! {
             Err(e) => {
                 let msg = e.to_string();
                 prop_assert!(!msg.is_empty());
+            }
+        }
+    }
+}
+
+/// A trajectory's bits, or the error's text.
+fn run_bits(s: tg1d_core::forward::net::NetSetup) -> std::result::Result<Vec<u64>, String> {
+    let tr = simulate_net_setup(&s, 7).map_err(|e| e.to_string())?;
+    Ok(tr
+        .area
+        .iter()
+        .chain(&tr.flux)
+        .flat_map(|x| x.iter().map(|y| y.to_bits()))
+        .collect())
+}
+
+/// The fused passes (one kernel pass and one assembly over every node of a network whose
+/// vessels share alpha, K_R, beta1) give bitwise the vessel-by-vessel result, on every topology,
+/// both junction pressures, beta1 = 1/2 (square root) and 0.6 (general power).
+#[test]
+fn fused_passes_are_the_vessel_by_vessel_step_bitwise() {
+    use tg1d_core::forward::net::NetSetup;
+    for topo in [Topo::Two, Topo::Bif, Topo::Trif, Topo::Merge] {
+        for pressure in [JunctionPressure::Total, JunctionPressure::Static] {
+            for beta1 in [0.5, 0.6] {
+                let p = network(topo, pressure, beta1, 300, false);
+                let s = NetSetup::new(&p).unwrap();
+                assert!(s.fused(), "{topo:?}: the vessels share their scalars");
+                let fused = run_bits(s.clone()).unwrap();
+                let plain = run_bits(s.without_fused_passes()).unwrap();
+                assert!(fused == plain, "{topo:?} {pressure:?} beta1 {beta1}");
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    /// Random networks with a common beta1, time steps on both sides of the CFL limit: the fused
+    /// and the vessel-by-vessel steps give the same bits, or the same error.
+    #[test]
+    fn fused_passes_agree_on_random_networks(seed in 0u64..1_000_000, n in 2usize..=20, dt_exp in -6.0f64..-3.5) {
+        use tg1d_core::forward::net::NetSetup;
+        let dt = 10f64.powf(dt_exp);
+        if let Ok(p) = random_network_with(seed, n, dt, Some(0.5)) {
+            if let Ok(s) = NetSetup::new(&p) {
+                prop_assert!(s.fused());
+                prop_assert_eq!(run_bits(s.clone()), run_bits(s.without_fused_passes()));
             }
         }
     }

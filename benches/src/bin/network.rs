@@ -68,7 +68,7 @@ fn main() {
         reps.div_ceil(3),
     );
     if std::env::var("SIZES").is_ok() {
-        for n_el in [19usize, 99, 199] {
+        for n_el in [19usize, 99, 149] {
             let t = net_tree(n_el, steps);
             let n = 20 * (n_el + 1);
             versus(

@@ -18,6 +18,10 @@ use crate::wall_law;
 
 /// Tolerance on `max_m |dA_m| / A0_m` of the Newton iteration.
 pub const NEWTON_TOL: f64 = 1e-14;
+/// The root is also accepted when the next correction, predicted from the quadratic
+/// convergence observed (`r_{k+1} ~ (r_k / r_{k-1}^2) r_k^2`), is below this fraction of
+/// [`NEWTON_TOL`]: the iteration that would only confirm a converged root is skipped.
+pub const NEWTON_PREDICTED_FRACTION: f64 = 1e-2;
 /// Newton iterations allowed.
 pub const NEWTON_MAX_ITER: usize = 50;
 
@@ -118,6 +122,7 @@ pub(crate) fn newton(
 ) -> Result<usize, NewtonFailure> {
     let k = eqs.len();
     let mut residual = f64::INFINITY;
+    let mut previous = f64::INFINITY;
     for it in 1..=NEWTON_MAX_ITER {
         let (mut num, mut den) = (0.0, 0.0);
         for m in 0..k {
@@ -172,12 +177,28 @@ pub(crate) fn newton(
                 reason: "the iteration produced a non-finite area",
             });
         }
-        if residual <= NEWTON_TOL {
+        // converged, or the next correction predicted from the rate observed is negligible
+        // (after two full steps, the residual falling; for a linear rate c the prediction is
+        // c r_k, also the right one)
+        let predicted = residual * residual * (residual / (previous * previous));
+        if residual <= NEWTON_TOL
+            || (it >= 2
+                && halvings == 0
+                && previous.is_finite()
+                && residual < previous
+                && predicted <= NEWTON_PREDICTED_FRACTION * NEWTON_TOL)
+        {
             for m in 0..k {
                 q[m] = eqs[m].w + eqs[m].mu * a[m];
             }
             return Ok(it);
         }
+        // (a halved step says nothing about the rate)
+        previous = if halvings == 0 {
+            residual
+        } else {
+            f64::INFINITY
+        };
     }
     Err(NewtonFailure {
         iterations: NEWTON_MAX_ITER,
@@ -313,6 +334,39 @@ mod tests {
         let (mut p, mut d) = (vec![0.0; k], vec![0.0; k]);
         newton(eqs, 1.06, total, &mut a, &mut q, &mut p, &mut d).unwrap();
         (a, q)
+    }
+
+    /// The stop on the predicted correction leaves a root that more iterations do not move:
+    /// restarted from it, Newton's first update is round-off (<= 1e-15 of A0), and from the
+    /// usual start (within 1e-5 of the root, as `A^n` is on the benchmarks) it takes two
+    /// iterations where the plain test on the update takes three.
+    #[test]
+    fn the_predicted_stop_leaves_a_converged_root() {
+        for total in [true, false] {
+            for eqs in cases() {
+                let (root, _) = solve(&eqs, total);
+                let k = eqs.len();
+                let (mut p, mut d, mut q) = (vec![0.0; k], vec![0.0; k], vec![0.0; k]);
+                // near the root, as A^n is
+                let mut a: Vec<f64> = root
+                    .iter()
+                    .enumerate()
+                    .map(|(m, r)| r * (1.0 + 1e-5 * (m as f64 - 0.7)))
+                    .collect();
+                let it = newton(&eqs, 1.06, total, &mut a, &mut q, &mut p, &mut d).unwrap();
+                assert!(it <= 2, "{it} iterations from 1e-5 away");
+                let mut b = a.clone();
+                newton(&eqs, 1.06, total, &mut b, &mut q, &mut p, &mut d).unwrap();
+                for m in 0..k {
+                    assert!(
+                        (b[m] - a[m]).abs() <= 1e-15 * eqs[m].a0,
+                        "{} vs {}",
+                        b[m],
+                        a[m]
+                    );
+                }
+            }
+        }
     }
 
     #[test]

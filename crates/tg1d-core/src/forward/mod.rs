@@ -231,6 +231,18 @@ impl NodeConsts {
     }
 }
 
+/// What a kernel pass reads besides the state: the scalars shared by its nodes, the per-node
+/// constants and CFL limits. A vessel's ([`Setup::kernel_consts`]) or a network's nodes
+/// concatenated when its vessels share the scalars (`net::Fused`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KernelConsts<'a> {
+    pub alpha: f64,
+    pub kr: f64,
+    pub beta1: f64,
+    pub nc: &'a NodeConsts,
+    pub lim: &'a [f64],
+}
+
 /// `r^beta1` strategies, chosen once per pass (a branch inside the loop would let the
 /// compiler evaluate `pow` speculatively for every node).
 pub(crate) trait PowB1 {
@@ -350,6 +362,31 @@ impl Setup {
             b0: self.b0[i],
             da0: self.da0[i],
             db0: self.db0[i],
+        }
+    }
+
+    /// The constants of this vessel's kernel pass.
+    #[inline]
+    pub(crate) fn kernel_consts(&self) -> KernelConsts<'_> {
+        KernelConsts {
+            alpha: self.sc.alpha,
+            kr: self.sc.kr,
+            beta1: self.sc.beta1,
+            nc: &self.nc,
+            lim: &self.lim_h,
+        }
+    }
+
+    /// The element geometry of this vessel's assembly.
+    #[inline]
+    pub(crate) fn elem_geom(&self) -> ElemGeom<'_> {
+        let m = self.n - 1;
+        ElemGeom {
+            dt: self.dt,
+            h: &self.h[..m],
+            ih: &self.ih[..m],
+            h3: &self.h3[..m],
+            h6: &self.h6[..m],
         }
     }
 
@@ -760,6 +797,26 @@ pub(crate) fn kernel_pass(
     a: &[f64],
     q: &[f64],
 ) -> Result<()> {
+    if !kernel_pass_checked(&s.kernel_consts(), ws, a, q, s.n) {
+        for i in 0..s.n {
+            if !s.kernel_ok(i, a[i], q[i], ws.h21[i]) {
+                return Err(s.diagnose_state(step, i, a, q));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The kernel pass of the `n` nodes of `(a, q)` with constants `kc` into `ws`; whether every
+/// node passed the checks (the caller diagnoses a failure).
+#[inline]
+pub(crate) fn kernel_pass_checked(
+    kc: &KernelConsts,
+    ws: &mut Workspace,
+    a: &[f64],
+    q: &[f64],
+    n: usize,
+) -> bool {
     let out = KernelOut {
         k: [
             &mut ws.f2,
@@ -771,19 +828,11 @@ pub(crate) fn kernel_pass(
         ],
         keep: None,
     };
-    let ok = if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, false>(s, out, a, q, 0..s.n)
+    if kc.beta1 == 0.5 {
+        kernel_pass_with::<SqrtPow, false>(kc, out, a, q, 0..n)
     } else {
-        kernel_pass_with::<GeneralPow, false>(s, out, a, q, 0..s.n)
-    };
-    if !ok {
-        for i in 0..s.n {
-            if !s.kernel_ok(i, a[i], q[i], ws.h21[i]) {
-                return Err(s.diagnose_state(step, i, a, q));
-            }
-        }
+        kernel_pass_with::<GeneralPow, false>(kc, out, a, q, 0..n)
     }
-    Ok(())
 }
 
 /// [`kernel_pass`] on nodes `i0..i1` only, node `i0 + j`'s values at index j of `out`
@@ -799,10 +848,11 @@ pub(crate) fn kernel_pass_range(
     i0: usize,
     i1: usize,
 ) {
+    let kc = s.kernel_consts();
     if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, true>(s, out, a, q, i0..i1);
+        kernel_pass_with::<SqrtPow, true>(&kc, out, a, q, i0..i1);
     } else {
-        kernel_pass_with::<GeneralPow, true>(s, out, a, q, i0..i1);
+        kernel_pass_with::<GeneralPow, true>(&kc, out, a, q, i0..i1);
     }
 }
 
@@ -815,15 +865,15 @@ pub(crate) struct KernelOut<'a> {
 
 #[inline(always)]
 fn kernel_pass_with<P: PowB1, const KEEP: bool>(
-    s: &Setup,
+    kc: &KernelConsts,
     out: KernelOut<'_>,
     a: &[f64],
     q: &[f64],
     r: std::ops::Range<usize>,
 ) -> bool {
     let n = r.len();
-    let (al, kr, b1) = (s.sc.alpha, s.sc.kr, s.sc.beta1);
-    let c = &s.nc;
+    let (al, kr, b1) = (kc.alpha, kc.kr, kc.beta1);
+    let c = kc.nc;
     let mut ok = true;
     let (a, q) = (&a[r.clone()], &q[r.clone()]);
     let (c_inv_a0, c_k, c_g, c_ca, c_cb, c_e1) = (
@@ -834,7 +884,7 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
         &c.cb[r.clone()],
         &c.e1[r.clone()],
     );
-    let lim = &s.lim_h[r];
+    let lim = &kc.lim[r];
     let [f2, b2, h21s, h22, bu21, bu22] = out.k;
     let (f2, b2, h21s, h22, bu21, bu22) = (
         &mut f2[..n],
@@ -964,9 +1014,13 @@ pub(crate) fn element<T: Real>(
 /// carried to the next block.
 #[inline]
 pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) {
-    let n = s.n;
+    assemble_rhs_with(&s.elem_geom(), ws, a, q, s.n);
+}
+
+/// [`assemble_rhs`] of `n` nodes with element geometry `g` (`n - 1` elements).
+#[inline]
+pub(crate) fn assemble_rhs_with(g: &ElemGeom, ws: &mut Workspace, a: &[f64], q: &[f64], n: usize) {
     let m = n - 1;
-    let dt = s.dt;
     // every array sliced to the node count once: no bounds checks in the loop
     let (a, q) = (&a[..n], &q[..n]);
     let Workspace {
@@ -990,11 +1044,11 @@ pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) 
     };
     let (ra, rq) = (&mut ra[..n], &mut rq[..n]);
     let g = ElemGeom {
-        dt,
-        h: &s.h[..m],
-        ih: &s.ih[..m],
-        h3: &s.h3[..m],
-        h6: &s.h6[..m],
+        dt: g.dt,
+        h: &g.h[..m],
+        ih: &g.ih[..m],
+        h3: &g.h3[..m],
+        h6: &g.h6[..m],
     };
     // the right-node parts of the previous element
     let (mut ca, mut cq) = (0.0, 0.0);

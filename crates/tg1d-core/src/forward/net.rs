@@ -3,15 +3,21 @@
 //! the network of one vessel: the same functions, in the same order, so its results are
 //! bitwise those of the single-vessel stepper.
 //!
-//! State layout: vessel v occupies `[off_v, off_v + 2 f_v)` of the network state, its area at
-//! `[off_v, off_v + n_v)` and its flux at `[off_v + f_v, off_v + f_v + n_v)`, with
-//! `f_v = ceil(n_v / 4) 4` (both parts aligned for the vector passes). For one vessel this is
-//! the single-vessel state layout.
+//! State layout: the areas of every vessel, one after the other, then their fluxes: with
+//! `off_v` the number of nodes of the vessels before v and `F = ceil(N / 4) 4` for N nodes in
+//! all, vessel v's area is at `[off_v, off_v + n_v)` and its flux at
+//! `[F + off_v, F + off_v + n_v)`. For one vessel this is the single-vessel state layout.
+//!
+//! When the vessels share `alpha`, `K_R`, `beta1` (and so every node runs the same kernel),
+//! the kernel pass and the assembly run once over the concatenated nodes ([`Fused`]): the
+//! element between the last node of one vessel and the first of the next is a placeholder
+//! whose rows land on boundary nodes, which the assembly does not use. Every value is
+//! bitwise that of the vessel-by-vessel passes (the same operations on the same numbers).
 
 use super::junction::{self, EndEq};
 use super::{
-    assemble_rhs, boundary_system, compat, kernel_pass, solve2x2, BcKind, Compat, Setup, Side,
-    Workspace,
+    assemble_rhs, assemble_rhs_with, boundary_system, compat, kernel_pass, kernel_pass_checked,
+    solve2x2, BcKind, Compat, ElemGeom, KernelConsts, NodeConsts, Setup, Side, Workspace,
 };
 use crate::error::{Result, Tg1dError};
 use crate::model::Problem;
@@ -42,10 +48,14 @@ pub struct NetSetup {
     pub(crate) vessels: Vec<Setup>,
     pub(crate) names: Vec<String>,
     pub(crate) junctions: Vec<JunctionSetup>,
-    /// block start of every vessel in the state
+    /// first node of every vessel in the concatenated nodes (see the module docs)
     pub(crate) offs: Vec<usize>,
+    /// start of the fluxes in the state
+    pub(crate) fo: usize,
     /// state length
     pub(crate) len: usize,
+    /// the concatenated kernel constants and geometry, when the vessels share their scalars
+    pub(crate) fused: Option<Fused>,
     pub(crate) dt: f64,
     pub(crate) n_steps: usize,
     pub(crate) rho: f64,
@@ -113,21 +123,38 @@ impl NetSetup {
         rho: f64,
     ) -> NetSetup {
         let mut offs = Vec::with_capacity(vessels.len());
-        let mut len = 0;
+        let mut nodes = 0;
         for s in &vessels {
-            offs.push(len);
-            len += 2 * flux_offset(s.n);
+            offs.push(nodes);
+            nodes += s.n;
         }
+        let fo = flux_offset(nodes);
+        let fused = Fused::new(&vessels);
         NetSetup {
             vessels,
             names,
             junctions,
             offs,
-            len,
+            fo,
+            len: 2 * fo,
+            fused,
             dt,
             n_steps,
             rho,
         }
+    }
+
+    /// This setup stepping vessel by vessel even where its vessels share their scalars (the
+    /// fused passes of the module docs off): for tests that the two agree bitwise.
+    #[doc(hidden)]
+    pub fn without_fused_passes(mut self) -> NetSetup {
+        self.fused = None;
+        self
+    }
+
+    /// Whether the kernel pass and assembly run once over every node (module docs).
+    pub fn fused(&self) -> bool {
+        self.fused.is_some()
     }
 
     /// Number of vessels.
@@ -163,18 +190,16 @@ impl NetSetup {
     /// The (area, flux) of vessel v in a network state.
     #[inline]
     pub fn parts<'a>(&self, v: usize, u: &'a [f64]) -> (&'a [f64], &'a [f64]) {
-        let (o, n) = (self.offs[v], self.vessels[v].n);
-        let f = flux_offset(n);
-        (&u[o..o + n], &u[o + f..o + f + n])
+        let (o, n, f) = (self.offs[v], self.vessels[v].n, self.fo);
+        (&u[o..o + n], &u[f + o..f + o + n])
     }
 
     /// [`NetSetup::parts`], mutable.
     #[inline]
     pub fn parts_mut<'a>(&self, v: usize, u: &'a mut [f64]) -> (&'a mut [f64], &'a mut [f64]) {
-        let (o, n) = (self.offs[v], self.vessels[v].n);
-        let f = flux_offset(n);
-        let (a, q) = u[o..o + 2 * f].split_at_mut(f);
-        (&mut a[..n], &mut q[..n])
+        let (o, n, f) = (self.offs[v], self.vessels[v].n, self.fo);
+        let (a, q) = u[..2 * f].split_at_mut(f);
+        (&mut a[o..o + n], &mut q[o..o + n])
     }
 
     /// The initial state.
@@ -226,10 +251,108 @@ pub(crate) fn side_ix(side: Side) -> usize {
     }
 }
 
+/// The kernel constants and element geometry of every vessel concatenated (see the module
+/// docs), for vessels that share `alpha`, `K_R` and `beta1`.
+#[derive(Clone, Debug)]
+pub(crate) struct Fused {
+    /// nodes in all
+    pub n: usize,
+    pub alpha: f64,
+    pub kr: f64,
+    pub beta1: f64,
+    pub nc: NodeConsts,
+    pub lim: AVec,
+    /// per element (`n - 1`, the placeholders between vessels included): h, 1/h, h/3, h/6
+    pub h: AVec,
+    pub ih: AVec,
+    pub h3: AVec,
+    pub h6: AVec,
+    pub dt: f64,
+}
+
+impl Fused {
+    /// The fused constants of `vessels`, if there are several and they share the scalars.
+    fn new(vessels: &[Setup]) -> Option<Fused> {
+        let s0 = vessels.first()?;
+        let same = |s: &Setup| {
+            s.sc.alpha == s0.sc.alpha && s.sc.kr == s0.sc.kr && s.sc.beta1 == s0.sc.beta1
+        };
+        if vessels.len() < 2 || !vessels.iter().all(same) {
+            return None;
+        }
+        let n: usize = vessels.iter().map(|s| s.n).sum();
+        let cat = |f: &dyn Fn(&Setup) -> &[f64]| {
+            let mut v = AVec::zeros(n);
+            let mut o = 0;
+            for s in vessels {
+                v[o..o + s.n].copy_from_slice(f(s));
+                o += s.n;
+            }
+            v
+        };
+        // elements: each vessel's, then a placeholder (h = 1) before the next vessel
+        let cat_el = |f: &dyn Fn(&Setup) -> &[f64], fill: f64| {
+            let mut v = AVec::zeros(n - 1);
+            let mut o = 0;
+            for s in vessels {
+                let m = s.n - 1;
+                v[o..o + m].copy_from_slice(&f(s)[..m]);
+                if o + m < n - 1 {
+                    v[o + m] = fill;
+                }
+                o += s.n;
+            }
+            v
+        };
+        Some(Fused {
+            n,
+            alpha: s0.sc.alpha,
+            kr: s0.sc.kr,
+            beta1: s0.sc.beta1,
+            nc: NodeConsts {
+                inv_a0: cat(&|s| &s.nc.inv_a0),
+                k: cat(&|s| &s.nc.k),
+                g: cat(&|s| &s.nc.g),
+                ca: cat(&|s| &s.nc.ca),
+                cb: cat(&|s| &s.nc.cb),
+                e1: cat(&|s| &s.nc.e1),
+            },
+            lim: cat(&|s| &s.lim_h),
+            h: cat_el(&|s| &s.h, 1.0),
+            ih: cat_el(&|s| &s.ih, 1.0),
+            h3: cat_el(&|s| &s.h3, 1.0 / 3.0),
+            h6: cat_el(&|s| &s.h6, 1.0 / 6.0),
+            dt: s0.dt,
+        })
+    }
+
+    fn kernel_consts(&self) -> KernelConsts<'_> {
+        KernelConsts {
+            alpha: self.alpha,
+            kr: self.kr,
+            beta1: self.beta1,
+            nc: &self.nc,
+            lim: &self.lim,
+        }
+    }
+
+    fn elem_geom(&self) -> ElemGeom<'_> {
+        ElemGeom {
+            dt: self.dt,
+            h: &self.h,
+            ih: &self.ih,
+            h3: &self.h3,
+            h6: &self.h6,
+        }
+    }
+}
+
 /// Scratch of the network stepper (allocated once per run).
 #[derive(Clone, Debug)]
 pub struct NetWorkspace {
     pub(crate) ws: Vec<Workspace>,
+    /// the kernel values and right-hand sides of every node (a fused network)
+    pub(crate) fws: Option<Workspace>,
     /// end values `[U_0^{n+1}, U_N^{n+1}]` of every vessel
     pub(crate) ub: Vec<[[f64; 2]; 2]>,
     pub(crate) jeq: Vec<EndEq>,
@@ -244,7 +367,12 @@ impl NetWorkspace {
     pub fn new(s: &NetSetup) -> NetWorkspace {
         let k = s.max_junction_ends();
         NetWorkspace {
-            ws: s.vessels.iter().map(|v| Workspace::new(v.n)).collect(),
+            ws: if s.fused.is_some() {
+                vec![]
+            } else {
+                s.vessels.iter().map(|v| Workspace::new(v.n)).collect()
+            },
+            fws: s.fused.as_ref().map(|f| Workspace::new(f.n)),
             ub: vec![[[0.0; 2]; 2]; s.vessels.len()],
             jeq: vec![EndEq::default(); k],
             ja: vec![0.0; k],
@@ -308,17 +436,31 @@ pub(crate) fn vessel_interior(
     an: &mut [f64],
     qn: &mut [f64],
 ) {
-    let [ul, ur] = *ub;
     assemble_rhs(s, ws, a, q);
+    vessel_solve(s, ub, &mut ws.ra[..s.n], &mut ws.rq[..s.n], an, qn);
+}
+
+/// The end of phase 3 for vessel v: its assembled right-hand side `(ra, rq)` (its n rows) with
+/// the end values `ub` moved to it, the mass solve, the end values set.
+#[inline]
+fn vessel_solve(
+    s: &Setup,
+    ub: &[[f64; 2]; 2],
+    ra: &mut [f64],
+    rq: &mut [f64],
+    an: &mut [f64],
+    qn: &mut [f64],
+) {
+    let [ul, ur] = *ub;
     let nn = s.n;
     // boundary values to the right-hand side: M_IB U_B
-    ws.ra[1] -= s.h6[0] * ul[0];
-    ws.rq[1] -= s.h6[0] * ul[1];
-    ws.ra[nn - 2] -= s.h6[nn - 2] * ur[0];
-    ws.rq[nn - 2] -= s.h6[nn - 2] * ur[1];
+    ra[1] -= s.h6[0] * ul[0];
+    rq[1] -= s.h6[0] * ul[1];
+    ra[nn - 2] -= s.h6[nn - 2] * ur[0];
+    rq[nn - 2] -= s.h6[nn - 2] * ur[1];
     s.mass.solve2_into(
-        &ws.ra[1..nn - 1],
-        &ws.rq[1..nn - 1],
+        &ra[1..nn - 1],
+        &rq[1..nn - 1],
         &mut an[1..nn - 1],
         &mut qn[1..nn - 1],
     );
@@ -375,6 +517,71 @@ pub fn net_step(
     u: &[f64],
     un: &mut [f64],
 ) -> Result<()> {
+    if let (Some(f), Some(fws)) = (&ns.fused, &mut nw.fws) {
+        let (fo, nt) = (ns.fo, f.n);
+        if kernel_pass_checked(&f.kernel_consts(), fws, &u[..nt], &u[fo..fo + nt], nt) {
+            return fused_step(ns, nw, n, u, un);
+        }
+        // a node failed its checks: the vessel-by-vessel step names it
+        return unfused_step(ns, nw, n, u, un);
+    }
+    unfused_step(ns, nw, n, u, un)
+}
+
+/// [`net_step`] after the fused kernel pass (`nw.fws` holds its values).
+fn fused_step(
+    ns: &NetSetup,
+    nw: &mut NetWorkspace,
+    n: usize,
+    u: &[f64],
+    un: &mut [f64],
+) -> Result<()> {
+    let nv = ns.vessels.len();
+    for v in 0..nv {
+        let s = &ns.vessels[v];
+        let (a, q) = ns.parts(v, u);
+        for side in [Side::Inlet, Side::Outlet] {
+            if s.bc(side).kind != BcKind::Junction {
+                let sys =
+                    boundary_system(s, side, n, a, q).map_err(|e| e.in_vessel(&ns.names[v], nv))?;
+                let x = solve2x2(&sys.theta, &sys.t);
+                nw.ub[v][side_ix(side)] = [x[0], x[1]];
+            }
+        }
+    }
+    for j in 0..ns.junctions.len() {
+        solve_junction(ns, nw, j, n, u)?;
+    }
+    let (f, fws) = (ns.fused.as_ref().unwrap(), nw.fws.as_mut().unwrap());
+    let (fo, nt) = (ns.fo, f.n);
+    assemble_rhs_with(&f.elem_geom(), fws, &u[..nt], &u[fo..fo + nt], nt);
+    for v in 0..nv {
+        let (o, m) = (ns.offs[v], ns.vessels[v].n);
+        let (an, qn) = ns.parts_mut(v, un);
+        vessel_solve(
+            &ns.vessels[v],
+            &nw.ub[v],
+            &mut fws.ra[o..o + m],
+            &mut fws.rq[o..o + m],
+            an,
+            qn,
+        );
+    }
+    Ok(())
+}
+
+/// [`net_step`] vessel by vessel.
+fn unfused_step(
+    ns: &NetSetup,
+    nw: &mut NetWorkspace,
+    n: usize,
+    u: &[f64],
+    un: &mut [f64],
+) -> Result<()> {
+    if nw.ws.is_empty() {
+        // (a fused network's scratch: the vessels' own, once, on this slow path)
+        nw.ws = ns.vessels.iter().map(|v| Workspace::new(v.n)).collect();
+    }
     let nv = ns.vessels.len();
     for v in 0..nv {
         let (a, q) = ns.parts(v, u);
