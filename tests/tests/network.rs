@@ -769,6 +769,32 @@ proptest! {
     }
 }
 
+/// Leaving a vessel's beta1 adjoint out changes no other entry of the gradient (bitwise) and
+/// marks its beta1 entry NaN; asked for, it is the full gradient's.
+#[test]
+fn the_beta1_adjoint_left_out_changes_nothing_else() {
+    use tg1d_core::adjoint::gradient_network_beta1;
+    let p = network(Topo::Bif, JunctionPressure::Total, 0.6, 300, false);
+    let o = net_obs(&p);
+    let (m, g, _) = gradient_network(&p, &refs(&o), None).unwrap();
+    let mask = [true, false, false];
+    let (m2, g2, _) = gradient_network_beta1(&p, &refs(&o), None, &mask).unwrap();
+    assert_eq!(m.j.to_bits(), m2.j.to_bits());
+    for v in 0..3 {
+        assert!(g[v].beta1.is_finite() && g[v].beta1 != 0.0);
+        if mask[v] {
+            assert_eq!(g2[v].beta1.to_bits(), g[v].beta1.to_bits());
+        } else {
+            assert!(g2[v].beta1.is_nan());
+        }
+        let (mut a, mut b) = (g[v].clone(), g2[v].clone());
+        a.beta1 = 0.0;
+        b.beta1 = 0.0;
+        assert_eq!(grad_bits(&a), grad_bits(&b), "vessel {v}");
+    }
+    assert!(gradient_network_beta1(&p, &refs(&o), None, &[true]).is_err());
+}
+
 /// A trajectory's bits, or the error's text.
 fn run_bits(s: tg1d_core::forward::net::NetSetup) -> std::result::Result<Vec<u64>, String> {
     let tr = simulate_net_setup(&s, 7).map_err(|e| e.to_string())?;

@@ -3,8 +3,8 @@
 //!
 //! - forward node-steps per second of the aortic bifurcation (three vessels, 1 mm elements) and
 //!   of a 20-vessel binary tree, each against one vessel with as many nodes;
-//! - gradient / forward (J and dJ with respect to every input of every vessel) on the
-//!   bifurcation.
+//! - gradient / forward (J and dJ with respect to every input of every vessel, and every input
+//!   but `beta1`, whose adjoint costs a logarithm per node and step) on the bifurcation.
 //!
 //!     cargo run --release -p tg1d-benches --bin network [-- REPS]
 
@@ -12,7 +12,7 @@ use std::hint::black_box;
 use std::io::Write;
 use std::time::Instant;
 use tg1d_benches::{net_bifurcation, net_node_steps, net_obs, net_single, net_tree};
-use tg1d_core::adjoint::{gradient_network, misfit_network};
+use tg1d_core::adjoint::{gradient_network_beta1, misfit_network};
 use tg1d_core::network::NetProblem;
 
 fn time(f: &dyn Fn()) -> f64 {
@@ -80,15 +80,19 @@ fn main() {
         }
     }
     // gradient / forward on the bifurcation, and on one vessel of its size
-    ratio("bifurcation gradient (every input)", &b, reps);
+    ratio("bifurcation gradient (every input)", &b, reps, true);
+    ratio("bifurcation gradient (all but beta1)", &b, reps, false);
     ratio(
         "one vessel of 259 nodes, gradient",
         &net_single(258, steps),
         reps,
+        true,
     );
 }
 
-fn ratio(name: &str, p: &NetProblem, reps: usize) {
+/// Gradient / forward; `beta1`: with the beta1 adjoints (a logarithm per node and step).
+fn ratio(name: &str, p: &NetProblem, reps: usize, beta1: bool) {
+    let mask = vec![beta1; p.network.len()];
     let o = net_obs(p);
     let o: Vec<_> = o.iter().map(|(v, o)| (*v, o)).collect();
     let (mut tf, mut tg) = (f64::INFINITY, f64::INFINITY);
@@ -97,7 +101,7 @@ fn ratio(name: &str, p: &NetProblem, reps: usize) {
             black_box(misfit_network(p, &o).unwrap());
         }));
         tg = tg.min(time(&|| {
-            black_box(gradient_network(p, &o, None).unwrap());
+            black_box(gradient_network_beta1(p, &o, None, &mask).unwrap());
         }));
     }
     let _ = writeln!(

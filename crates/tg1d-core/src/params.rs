@@ -652,6 +652,29 @@ pub struct NetParamSet {
 }
 
 impl NetParamSet {
+    /// Per vessel of a network of `n_vessels`: whether some parameter of the set is (or scales)
+    /// its `beta1`, so that the gradient needs that vessel's `beta1` adjoint.
+    pub fn beta1_vessels(&self, n_vessels: usize) -> Vec<bool> {
+        let mut w = vec![false; n_vessels];
+        for p in &self.params {
+            match p {
+                NetParam::Vessel {
+                    vessel,
+                    param: Param::Beta1,
+                } => w[*vessel] = true,
+                NetParam::Factor { members, .. } => {
+                    for (v, q) in members {
+                        if *q == Param::Beta1 {
+                            w[*v] = true;
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        w
+    }
+
     /// Check every parameter against `problem`; no input named twice (directly or by a factor).
     pub fn new(problem: &NetProblem, params: &[NetParam]) -> Result<NetParamSet> {
         if params.is_empty() {

@@ -476,8 +476,12 @@ pub(crate) fn gradient<'py>(
         }
         params.push(param_of(p, n)?);
     }
-    let (m, g, stats): (Misfit, Vec<InputVector>, RunStats) =
-        detached(py, |_| adjoint::gradient_network(p, &refs(&obs), budget))?;
+    // the beta1 adjoints (a logarithm per node and step) only of the vessels asked for
+    let qs: Vec<NetParam> = params.iter().map(|(q, _)| q.clone()).collect();
+    let beta1 = NetParamSet::new(p, &qs)?.beta1_vessels(p.network.len());
+    let (m, g, stats): (Misfit, Vec<InputVector>, RunStats) = detached(py, |_| {
+        adjoint::gradient_network_beta1(p, &refs(&obs), budget, &beta1)
+    })?;
     let d = PyDict::new(py);
     for (n, (q, param)) in names.iter().zip(&params) {
         let v = NetParamSet::new(p, std::slice::from_ref(q))?.pullback(p, &g)?;

@@ -72,6 +72,9 @@ pub struct GradientRun {
     meshes: Vec<Mesh>,
     /// every vessel's gradient shape
     shapes: Vec<InputVector>,
+    /// per vessel: compute its `beta1` adjoint (a logarithm per node and step); see
+    /// [`GradientRun::beta1_wanted`]
+    beta1: Vec<bool>,
 }
 
 impl Drop for GradientRun {
@@ -250,6 +253,7 @@ impl GradientRun {
             final_state: Vec::new(),
             misfit: None,
             meshes,
+            beta1: vec![true; setup.n_vessels()],
             shapes,
             setup,
             ops,
@@ -435,6 +439,24 @@ impl GradientRun {
 
     /// The backward sweep: dJ with respect to every input of every vessel, in the network's
     /// order.
+    /// Which vessels' `beta1` adjoint the backward sweep computes (all by default). It costs a
+    /// logarithm per node and step; a vessel left out gets `beta1 = NaN` in its gradient (a
+    /// vessel built from the paper's `beta` has `beta1 = 1/2` fixed and reports 0 either way).
+    pub fn beta1_wanted(&mut self, wanted: &[bool]) -> Result<()> {
+        if wanted.len() != self.setup.n_vessels() {
+            return Err(Tg1dError::input(
+                "beta1_wanted",
+                format!(
+                    "has {} entries for {} vessels",
+                    wanted.len(),
+                    self.setup.n_vessels()
+                ),
+            ));
+        }
+        self.beta1.copy_from_slice(wanted);
+        Ok(())
+    }
+
     pub fn backward_network(&mut self) -> Result<Vec<InputVector>> {
         if self.misfit.is_none() {
             self.forward()?;
@@ -446,7 +468,11 @@ impl GradientRun {
             .collect();
         let mut jb = JunctionBars::new(self.setup.max_junction_ends());
         let mut acc: Vec<GradAcc> = (0..nv)
-            .map(|v| GradAcc::new(self.setup.vessel(v)))
+            .map(|v| {
+                let mut a = GradAcc::new(self.setup.vessel(v));
+                a.with_beta1 &= self.beta1[v];
+                a
+            })
             .collect();
         let mut bar_next = AVec::zeros(bl.len);
         let mut bar = AVec::zeros(bl.len);
@@ -542,8 +568,15 @@ impl GradientRun {
             mesh.derivative_transpose_add(&acc.da0, &mut g.a0);
             mesh.derivative_transpose_add(&acc.db0, &mut g.beta0);
             g.alpha = acc.alpha;
-            // a vessel built from beta fixes beta1 = 1/2: its adjoint is not computed
-            g.beta1 = if acc.with_beta1 { acc.beta1 } else { 0.0 };
+            // a vessel built from beta fixes beta1 = 1/2: its adjoint is not computed; one
+            // left out by `beta1_wanted` says so with NaN
+            g.beta1 = if acc.with_beta1 {
+                acc.beta1
+            } else if self.setup.vessel(v).beta_vessel.is_none() {
+                f64::NAN
+            } else {
+                0.0
+            };
             g.kr = acc.kr;
             g.inlet = acc.inlet;
             g.outlet = acc.outlet;
@@ -609,6 +642,21 @@ pub fn gradient_network(
     budget: Option<usize>,
 ) -> Result<(Misfit, Vec<InputVector>, RunStats)> {
     let mut run = GradientRun::new_network(problem, obs, budget)?;
+    let m = run.forward()?;
+    let g = run.backward_network()?;
+    Ok((m, g, run.stats()))
+}
+
+/// [`gradient_network`] computing the `beta1` adjoint only where `beta1[v]` (see
+/// [`GradientRun::beta1_wanted`]; the others' `beta1` entries are NaN).
+pub fn gradient_network_beta1(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    budget: Option<usize>,
+    beta1: &[bool],
+) -> Result<(Misfit, Vec<InputVector>, RunStats)> {
+    let mut run = GradientRun::new_network(problem, obs, budget)?;
+    run.beta1_wanted(beta1)?;
     let m = run.forward()?;
     let g = run.backward_network()?;
     Ok((m, g, run.stats()))

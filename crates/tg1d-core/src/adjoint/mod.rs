@@ -14,8 +14,8 @@ mod step;
 mod tangent;
 
 pub use driver::{
-    gradient, gradient_network, misfit, misfit_network, release_snapshot_buffer,
-    resolve_observations, GradientRun, RunStats,
+    gradient, gradient_network, gradient_network_beta1, misfit, misfit_network,
+    release_snapshot_buffer, resolve_observations, GradientRun, RunStats,
 };
 pub use tangent::{tangent, tangent_network, TangentRun};
 

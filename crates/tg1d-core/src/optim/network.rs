@@ -108,6 +108,7 @@ impl NetObjective<'_> {
         drop(self.cache.borrow_mut().take());
         self.runs.fetch_add(1, Ordering::Relaxed);
         let mut run = GradientRun::new_network(&p, self.obs, self.budget)?;
+        run.beta1_wanted(&self.set.beta1_vessels(p.network.len()))?;
         let m = run.forward()?;
         *self.cache.borrow_mut() = Some((y.to_vec(), p, run, m));
         Ok(m.j)
