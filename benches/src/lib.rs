@@ -96,7 +96,12 @@ pub fn net_vessel(len: f64, n_el: usize, r: f64, b0: f64) -> Vessel {
 }
 
 pub fn net_inflow(n_steps: usize) -> Condition {
-    let t_end = NET_DT * n_steps as f64;
+    net_inflow_dt(n_steps, NET_DT)
+}
+
+/// [`net_inflow`] for steps of `dt`.
+pub fn net_inflow_dt(n_steps: usize, dt: f64) -> Condition {
+    let t_end = dt * n_steps as f64;
     let ts: Vec<f64> = (0..=400)
         .map(|k| k as f64 * t_end / 400.0 * 1.0001)
         .collect();
@@ -188,6 +193,18 @@ pub fn net_single(n_el: usize, n_steps: usize) -> NetProblem {
     )
     .unwrap();
     NetProblem::new(net, NET_DT, n_steps, None).unwrap()
+}
+
+/// [`net_single`] with time step `dt`.
+pub fn net_single_dt(n_el: usize, n_steps: usize, dt: f64) -> NetProblem {
+    let net = Network::single(
+        "v",
+        net_vessel(0.1 * n_el as f64, n_el, 0.86, 8e5),
+        net_inflow_dt(n_steps, dt),
+        net_wk(),
+    )
+    .unwrap();
+    NetProblem::new(net, dt, n_steps, None).unwrap()
 }
 
 /// Flux at three sections of vessel 0, every 20th step.

@@ -1,7 +1,7 @@
 """Property tests (hypothesis) of the conversions."""
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import tg1d
@@ -14,8 +14,7 @@ finite = st.floats(min_value=0.1, max_value=10.0, allow_nan=False)
        finite)
 def test_nodes_round_trip(nodes, a0):
     z = np.sort(np.asarray(nodes))
-    if np.min(np.diff(z)) <= 1e-9:
-        return
+    assume(np.min(np.diff(z)) > 1e-9)
     v = tg1d.Vessel(nodes=z, area0=a0, beta=1e5)
     np.testing.assert_array_equal(v.z, z)
     np.testing.assert_array_equal(v.area0, np.full(z.size, a0))

@@ -1,6 +1,3 @@
-#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` on purpose: it also rejects NaN
-#![allow(clippy::needless_range_loop)] // index loops mirror the formulas of SPEC.md
-
 //! # tg1d-core
 //!
 //! A one-dimensional blood-flow model (area `A` and flux `Q` along a compliant vessel),

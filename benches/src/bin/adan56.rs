@@ -1,0 +1,69 @@
+//! ADAN56 (Boileau 2015, openBF's mesh and dt): seconds per cardiac cycle of the forward run,
+//! its node-step rate against one vessel with as many nodes in the same run, and (with
+//! `grad`) the gradient of a one-cycle misfit against its forward.
+//!
+//!     cargo run --release -p tg1d-benches --bin adan56 [-- REPS [grad]]
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+use tg1d_benches::{net_node_steps, net_obs, net_single_dt};
+use tg1d_core::adjoint::{gradient_network_beta1, misfit_network};
+use tg1d_core::forward::net::NetSetup;
+use tg1d_core::openbf;
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let reps: usize = a.get(1).and_then(|s| s.parse().ok()).unwrap_or(3);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/openbf/adan56.yaml");
+    let p = openbf::load(&path, None, Some(1)).expect("ADAN56 loads");
+    let s = NetSetup::new(&p).unwrap();
+    let nodes = s.n_nodes();
+    println!(
+        "ADAN56: {} vessels, {} junctions, {} nodes, dt {:.3e} s, {} steps per cycle, fused passes: {}",
+        p.network.len(),
+        p.network.junctions().len(),
+        nodes,
+        p.dt,
+        p.n_steps,
+        s.fused()
+    );
+    let one = net_single_dt(nodes - 1, p.n_steps, p.dt);
+    let (on, oo) = (net_obs(&p), net_obs(&one));
+    let on: Vec<_> = on.iter().map(|(v, o)| (*v, o)).collect();
+    let oo: Vec<_> = oo.iter().map(|(v, o)| (*v, o)).collect();
+    let time = |f: &dyn Fn()| {
+        let t0 = Instant::now();
+        f();
+        t0.elapsed().as_secs_f64()
+    };
+    let (mut tn, mut to) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..reps {
+        tn = tn.min(time(&|| {
+            black_box(misfit_network(&p, &on).unwrap());
+        }));
+        to = to.min(time(&|| {
+            black_box(misfit_network(&one, &oo).unwrap());
+        }));
+    }
+    let (rn, ro) = (
+        net_node_steps(&p) / tn * 1e-6,
+        net_node_steps(&one) / to * 1e-6,
+    );
+    println!(
+        "one cycle: {tn:.3} s ({rn:.1} M node-steps/s); one vessel of {nodes} nodes: {ro:.1} M node-steps/s; network / vessel = {:.3}",
+        rn / ro
+    );
+    if a.get(2).map(String::as_str) == Some("grad") {
+        let mask = vec![false; p.network.len()];
+        let mut tg = f64::INFINITY;
+        for _ in 0..reps {
+            tg = tg.min(time(&|| {
+                black_box(gradient_network_beta1(&p, &on, Some(256 << 20), &mask).unwrap());
+            }));
+        }
+        println!(
+            "gradient (every input but beta1, 256 MiB): {tg:.3} s = {:.2} forwards",
+            tg / tn
+        );
+    }
+}
