@@ -761,6 +761,7 @@ proptest! {
 // ---------------------------------------------------------------------------------------------
 // network parameters: "<vessel>.<name>" and shared factors
 
+use tg1d_core::optim::batch::NetBatchItem;
 use tg1d_core::params::{NetParam, NetParamSet};
 
 fn param_set(p: &NetProblem) -> NetParamSet {
@@ -1113,4 +1114,114 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
         vec!["parent stiffness", "children stiffness", "c2.rt"]
     );
     assert!(res.nfev >= res.njev && res.history.len() == res.nit as usize + 1);
+}
+
+/// Flux at four sections of every vessel, every 20 steps: `truth`'s own model values.
+fn twin_data(truth: &NetProblem) -> Vec<(usize, Observations)> {
+    use tg1d_core::adjoint::GradientRun;
+    let template = net_obs(truth);
+    let o = refs(&template);
+    let mut run = GradientRun::new_network(truth, &o, None).unwrap();
+    run.forward().unwrap();
+    template
+        .iter()
+        .zip(run.model_values_all())
+        .map(|((v, t), (_, mq))| {
+            let obs = Observations::new(
+                t.z.clone(),
+                t.t.clone(),
+                vec![f64::NAN; mq.len()],
+                mq.to_vec(),
+                vec![1.0],
+                vec![1.0],
+            );
+            (*v, obs.unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn a_network_batch_is_bitwise_the_estimations_one_by_one_whatever_the_threads() {
+    use tg1d_core::optim::batch::{estimate_jobs, estimate_network_batch, Job, JobResult};
+    use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
+    let mut items = Vec::new();
+    for (k, topo) in [Topo::Bif, Topo::Two, Topo::Merge, Topo::Bif]
+        .into_iter()
+        .enumerate()
+    {
+        let p = network(topo, JunctionPressure::Total, 0.5, 300, false);
+        let net = &p.network;
+        let last = net.name(net.len() - 1).to_string();
+        let params = vec![
+            NetParam::factor(net, "stiffness", &[&format!("{}.beta0", net.name(0))]).unwrap(),
+            NetParam::parse(net, &format!("{last}.friction")).unwrap(),
+        ];
+        let truth = NetParamSet::new(&p, &params)
+            .unwrap()
+            .apply(&p, &[1.0 + 0.05 * k as f64, 1.2])
+            .unwrap();
+        let bounds: Vec<NetBounds> = params
+            .iter()
+            .zip([(0.5, 2.0), (0.1, 5.0)])
+            .map(|(q, (lo, hi))| NetBounds {
+                param: q.clone(),
+                lo: vec![lo],
+                hi: vec![hi],
+            })
+            .collect();
+        items.push(NetBatchItem {
+            obs: twin_data(&truth),
+            problem: p,
+            bounds,
+            x0: None,
+        });
+    }
+    // an item that fails (lo > hi) fails alone, at its place
+    let mut bad = items[1].clone();
+    bad.bounds[1].lo = vec![6.0];
+    items.insert(2, bad);
+    let opts = EstimateOptions {
+        max_iter: 8,
+        ..EstimateOptions::default()
+    };
+    let one_by_one: Vec<_> = items
+        .iter()
+        .map(|it| estimate_network(&it.problem, &it.obs_refs(), &it.bounds, None, &opts, None))
+        .collect();
+    let serial = estimate_network_batch(&items, &opts, Some(1)).unwrap();
+    let parallel = estimate_network_batch(&items, &opts, Some(2)).unwrap();
+    let mixed = estimate_jobs(
+        &items.iter().cloned().map(Job::Network).collect::<Vec<_>>(),
+        &|_| &opts,
+        None,
+    )
+    .unwrap();
+    assert_eq!(serial.len(), 5);
+    for (k, one) in one_by_one.iter().enumerate() {
+        let m = match &mixed[k] {
+            Ok(JobResult::Network(r)) => Ok(r),
+            Ok(JobResult::Single(_)) => panic!("item {k}: a single-vessel result"),
+            Err(e) => Err(e),
+        };
+        let runs = [serial[k].as_ref(), parallel[k].as_ref(), m];
+        match one {
+            Err(e) => {
+                assert_eq!(k, 2);
+                assert!(e.to_string().contains("lo = 6"), "{e}");
+                for r in runs {
+                    assert_eq!(r.unwrap_err().to_string(), e.to_string());
+                }
+            }
+            Ok(one) => {
+                assert!(one.nit > 0 && one.fun < one.history[0], "item {k}");
+                for r in runs {
+                    let r = r.unwrap();
+                    assert_eq!(bits(&r.x), bits(&one.x), "item {k}");
+                    assert_eq!(bits(&r.jac), bits(&one.jac), "item {k}");
+                    assert_eq!(bits(&r.history), bits(&one.history), "item {k}");
+                    assert_eq!((r.nit, r.nfev, r.njev), (one.nit, one.nfev, one.njev));
+                }
+            }
+        }
+    }
 }

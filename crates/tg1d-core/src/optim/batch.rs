@@ -1,10 +1,16 @@
 //! Many independent estimations (patients, noise seeds, samplings) in parallel on all cores.
 //! Each estimation is deterministic and independent of the others, so the results are
 //! bit-identical to the serial ones, whatever the number of threads.
+//!
+//! Single-vessel items ([`BatchItem`], [`estimate_batch`]) and network items ([`NetBatchItem`],
+//! [`estimate_network_batch`]) may be mixed in one batch ([`Job`], [`estimate_jobs`]): each item
+//! is the estimation [`estimate`] or [`estimate_network`] would run on it alone.
 
 use super::estimate::{estimate, Bounds, EstimateOptions, EstimateResult};
+use super::network::{estimate_network, NetBounds, NetEstimateResult};
 use crate::error::{Result, Tg1dError};
 use crate::model::Problem;
+use crate::network::NetProblem;
 use crate::observe::Observations;
 use rayon::prelude::*;
 
@@ -23,6 +29,45 @@ pub struct BatchItem {
     pub bounds: Vec<Bounds>,
     /// start (None: the values in `problem`)
     pub x0: Option<Vec<f64>>,
+}
+
+/// One estimation of a network batch: the arguments of [`estimate_network`], owned.
+#[derive(Clone, Debug)]
+pub struct NetBatchItem {
+    /// the network problem (with the start values, unless `x0`)
+    pub problem: NetProblem,
+    /// its data: observation sets, each with the index of its vessel in the network
+    pub obs: Vec<(usize, Observations)>,
+    /// parameters (`"<vessel>.<name>"` or shared factors) and bounds
+    pub bounds: Vec<NetBounds>,
+    /// start (None: the values in `problem`)
+    pub x0: Option<Vec<f64>>,
+}
+
+impl NetBatchItem {
+    /// The observation sets as [`estimate_network`] takes them.
+    pub fn obs_refs(&self) -> Vec<(usize, &Observations)> {
+        self.obs.iter().map(|(v, o)| (*v, o)).collect()
+    }
+}
+
+/// One item of a mixed batch.
+#[derive(Clone, Debug)]
+pub enum Job {
+    /// a single-vessel estimation
+    Single(BatchItem),
+    /// a network estimation
+    Network(NetBatchItem),
+}
+
+/// The result of a [`Job`], of the same kind.
+#[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)]
+pub enum JobResult {
+    /// of a [`Job::Single`]
+    Single(EstimateResult),
+    /// of a [`Job::Network`]
+    Network(NetEstimateResult),
 }
 
 /// `threads` checked: at least 1, at most [`MAX_THREADS`] (None: all cores).
@@ -65,17 +110,67 @@ pub fn estimate_batch_with<'a>(
     opts: &(dyn Fn(usize) -> &'a EstimateOptions + Sync),
     threads: Option<usize>,
 ) -> Result<Vec<Result<EstimateResult>>> {
+    run_all(items, &|k, it| run_single(it, opts(k)), threads)
+}
+
+/// [`estimate_batch`] for network problems: every item is the estimation
+/// [`estimate_network`] runs on it alone, bitwise, whatever `threads`.
+///
+/// # Errors
+///
+/// As [`estimate_batch`].
+pub fn estimate_network_batch(
+    items: &[NetBatchItem],
+    opts: &EstimateOptions,
+    threads: Option<usize>,
+) -> Result<Vec<Result<NetEstimateResult>>> {
+    run_all(items, &|_, it| run_network(it, opts), threads)
+}
+
+/// A mixed batch of single-vessel and network items, `opts(k)` the options of item `k`; the
+/// results in order, each of its item's kind.
+///
+/// # Errors
+///
+/// As [`estimate_batch`].
+pub fn estimate_jobs<'a>(
+    jobs: &[Job],
+    opts: &(dyn Fn(usize) -> &'a EstimateOptions + Sync),
+    threads: Option<usize>,
+) -> Result<Vec<Result<JobResult>>> {
+    run_all(
+        jobs,
+        &|k, job| match job {
+            Job::Single(it) => run_single(it, opts(k)).map(JobResult::Single),
+            Job::Network(it) => run_network(it, opts(k)).map(JobResult::Network),
+        },
+        threads,
+    )
+}
+
+fn run_single(it: &BatchItem, opts: &EstimateOptions) -> Result<EstimateResult> {
+    estimate(&it.problem, &it.obs, &it.bounds, it.x0.clone(), opts, None)
+}
+
+fn run_network(it: &NetBatchItem, opts: &EstimateOptions) -> Result<NetEstimateResult> {
+    estimate_network(
+        &it.problem,
+        &it.obs_refs(),
+        &it.bounds,
+        it.x0.clone(),
+        opts,
+        None,
+    )
+}
+
+/// `run(k, item)` for every item, in order, on `threads` threads (see [`estimate_batch`]).
+fn run_all<T: Sync, R: Send>(
+    items: &[T],
+    run: &(dyn Fn(usize, &T) -> R + Sync),
+    threads: Option<usize>,
+) -> Result<Vec<R>> {
     check_threads(threads)?;
-    let run = |(k, it): (usize, &BatchItem)| {
-        estimate(
-            &it.problem,
-            &it.obs,
-            &it.bounds,
-            it.x0.clone(),
-            opts(k),
-            None,
-        )
-    };
+    let run = |(k, it): (usize, &T)| run(k, it);
     Ok(match threads {
         Some(1) => match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
             Ok(pool) => pool.install(|| items.iter().enumerate().map(run).collect()),
@@ -107,5 +202,9 @@ mod tests {
                 .unwrap()
                 .is_empty()
         );
+        let e = estimate_network_batch(&[], &EstimateOptions::default(), Some(0)).unwrap_err();
+        assert!(e.to_string().contains("threads"), "{e}");
+        let opts = EstimateOptions::default();
+        assert!(estimate_jobs(&[], &|_| &opts, Some(2)).unwrap().is_empty());
     }
 }
