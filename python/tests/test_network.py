@@ -217,3 +217,79 @@ def test_load_openbf_reads_the_aortic_bifurcation():
         assert v.n_elements >= v.length / 0.1 - 1e-9
     with pytest.raises(tg1d.Tg1dError, match="no such file|not found|cannot read|does not exist"):
         tg1d.load_openbf(DATA / "missing.yaml")
+
+
+def _twin_item(rt, friction, seed_steps=45):
+    """A bifurcation, the flux of a twin (c2.rt = rt, c1.friction = friction) at four sections of
+    every vessel, and the parameters to estimate."""
+    problem = tg1d.Problem(bifurcation("total"), dt=DT, n_steps=N_STEPS)
+    truth = problem.with_params(**{"c2.rt": rt, "c1.friction": friction})
+    sim = truth.simulate()
+    steps = np.arange(1, 9) * seed_steps
+    obs = []
+    for name in problem.network.names:
+        s = sim[name]
+        zs = np.linspace(s.z[0], s.z[-1], 4)
+        q = np.array([[np.interp(z, s.z, s.flux[k]) for z in zs] for k in steps])
+        obs.append(tg1d.Observations(z=zs, t=steps * DT, flux=q, vessel=name))
+    return problem, obs, {"c2.rt": (-0.9, 0.9), "c1.friction": (0.1, 5.0)}
+
+
+def test_estimate_batch_on_networks_is_bitwise_estimate_one_by_one(truth):
+    items = [_twin_item(0.55, 1.3), _twin_item(0.1, 0.6, 40), _twin_item(-0.3, 2.0, 35)]
+    items[1] = items[1] + ({"c2.rt": 0.2},)  # a start of its own
+    kw = dict(max_iter=6)
+    one = [tg1d.estimate(*it[:3], x0=(it[3] if len(it) > 3 else None), **kw) for it in items]
+    serial = tg1d.estimate_batch(items, threads=1, **kw)
+    parallel = tg1d.estimate_batch(items, threads=2, **kw)
+    for k, r1 in enumerate(one):
+        assert r1.nit > 0 and r1.fun < r1.history[0]
+        for r in (serial[k], parallel[k]):
+            assert isinstance(r, tg1d.EstimateResult) and r.problem.network is not None
+            assert r.x.tobytes() == r1.x.tobytes() and r.jac.tobytes() == r1.jac.tobytes()
+            assert r.history.tobytes() == r1.history.tobytes() and (r.nit, r.nfev) == (r1.nit, r1.nfev)
+            assert sorted(r.params) == ["c1.friction", "c2.rt"] and r.params["c2.rt"].shape == ()
+    assert serial[1].x_start[list(serial[1].names).index("c2.rt")] == 0.2
+    # network and single-vessel items in one batch
+    single = truth.estimation_problem(2.5e5)
+    sobs = truth.observations(33, 100)
+    mixed = tg1d.estimate_batch([items[0], (single, sobs, {"beta": (1e4, 2e6)})], threads=2,
+                                max_iter=6, global_search="off")
+    assert mixed[0].x.tobytes() == one[0].x.tobytes()
+    assert mixed[1].problem.network is None and mixed[1].names == ["beta"]
+
+
+def test_estimate_batch_network_errors_name_the_item_and_keep_their_attributes():
+    problem, obs, params = _twin_item(0.55, 1.3)
+    good = (problem, obs, params)
+    with pytest.raises(tg1d.InputError, match=r"items\[1\].*'zz' is no vessel"):
+        tg1d.estimate_batch([good, (problem, obs, {"zz.rt": (0.0, 0.5)})])
+    with pytest.raises(tg1d.InputError, match=r"items\[1\].*obs\[0\] vessel.*'q' is no vessel"):
+        tg1d.estimate_batch([good, (problem, [tg1d.Observations(z=[0.1], t=[0.001], flux=[[1.0]], vessel="q")], params)])
+    with pytest.raises(tg1d.InputError, match=r"items\[1\].*x0.*'p.beta' .*not estimated|items\[1\].*x0.*not estimated"):
+        tg1d.estimate_batch([good, (problem, obs, params, {"p.alpha": 1.0})])
+    # a stiffness that breaks the CFL limit of vessel c1 at the start: located, in a vessel
+    bad = (problem, obs, {"c1.beta0": (1e4, 1e12)}, {"c1.beta0": 1e11})
+    with pytest.raises(tg1d.CflError) as e:
+        tg1d.estimate_batch([good, bad], max_iter=3)
+    assert str(e.value).startswith("items[1]")
+    assert e.value.vessel == "c1" and isinstance(e.value.step, int) and isinstance(e.value.node, int)
+    out = tg1d.estimate_batch([good, bad], max_iter=3, return_errors=True)
+    assert isinstance(out[0], tg1d.EstimateResult)
+    assert isinstance(out[1], tg1d.CflError) and out[1].vessel == "c1" and out[1].step == e.value.step
+
+
+def test_network_estimate_calls_the_callback_and_stops_on_stop_iteration():
+    problem, obs, params = _twin_item(0.55, 1.3)
+    seen = []
+
+    def cb(info):
+        seen.append((info.nit, dict(info.params)))
+        if info.nit >= 2:
+            raise StopIteration
+
+    res = tg1d.estimate(problem, obs, params=params, callback=cb)
+    assert [s[0] for s in seen] == [1, 2] and res.nit == 2 and res.termination == "stopped"
+    assert set(seen[0][1]) == {"c2.rt", "c1.friction"} and seen[0][1]["c2.rt"].shape == ()
+    with pytest.raises(tg1d.InputError, match="callback"):
+        tg1d.estimate(problem, obs, params=params, callback=3)

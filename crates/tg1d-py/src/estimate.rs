@@ -8,12 +8,12 @@ use crate::convert::{
 use crate::errors::{input_err, Error, Result};
 use crate::gil::{detached, Interrupt};
 use crate::observations::obs_of;
-use crate::problem::{param_array, param_for, problem_of, PyProblem};
+use crate::problem::{param_array, param_for, problem_of, ProblemKind, PyProblem};
 use pyo3::exceptions::PyStopIteration;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 use tg1d_core::model::Problem;
-use tg1d_core::optim::batch::{estimate_batch_with, BatchItem};
+use tg1d_core::optim::batch::{estimate_jobs, BatchItem, Job, JobResult};
 use tg1d_core::optim::estimate::Callback;
 use tg1d_core::optim::{
     self, split_blocks, Bounds, EstimateOptions, EstimateResult, GlobalSearch, IterInfo,
@@ -290,19 +290,27 @@ pub(crate) fn options_of(
 }
 
 /// The estimated parameters as a dict name -> array (shape `()` for scalars), split by the
-/// core's rule.
+/// core's rule; `kinds[k]` the parameter kind of block `k` (its shape rule).
 pub(crate) fn params_dict<'py>(
     py: Python<'py>,
     names: &[String],
     sizes: &[usize],
+    kinds: &[Param],
     x: &[f64],
 ) -> Result<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    for (name, v) in split_blocks(names, sizes, x) {
-        let p = Param::parse(name)?;
-        d.set_item(name, param_array(py, p, v.to_vec()))?;
+    for ((name, v), p) in split_blocks(names, sizes, x).into_iter().zip(kinds) {
+        d.set_item(name, param_array(py, *p, v.to_vec()))?;
     }
     Ok(d)
+}
+
+/// The kinds of single-vessel blocks (their names are the kinds).
+fn kinds_of_names(names: &[String]) -> Result<Vec<Param>> {
+    Ok(names
+        .iter()
+        .map(|n| Param::parse(n))
+        .collect::<tg1d_core::Result<_>>()?)
 }
 
 /// The per-iteration records as a dict of arrays (float64, and uint64 for counts).
@@ -331,7 +339,8 @@ pub(crate) fn result_dict<'py>(
     budget: Option<usize>,
 ) -> Result<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("params", params_dict(py, &r.names, &r.sizes, &r.x)?)?;
+    let kinds = kinds_of_names(&r.names)?;
+    d.set_item("params", params_dict(py, &r.names, &r.sizes, &kinds, &r.x)?)?;
     d.set_item("names", PyList::new(py, &r.names)?)?;
     d.set_item("sizes", PyList::new(py, &r.sizes)?)?;
     d.set_item("x", arr1(py, r.x))?;
@@ -371,6 +380,7 @@ fn info_dict<'py>(
     info: &IterInfo,
     names: &[String],
     sizes: &[usize],
+    kinds: &[Param],
 ) -> Result<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("nit", info.iteration)?;
@@ -382,7 +392,7 @@ fn info_dict<'py>(
     d.set_item("ls_trials", info.ls_trials)?;
     d.set_item("ls_evals", info.ls_evals)?;
     d.set_item("nfev", info.nfev)?;
-    d.set_item("params", params_dict(py, names, sizes, &info.x)?)?;
+    d.set_item("params", params_dict(py, names, sizes, kinds, &info.x)?)?;
     d.set_item("x", arr1(py, info.x.clone()))?;
     Ok(d)
 }
@@ -390,11 +400,12 @@ fn info_dict<'py>(
 /// A callback for the core that polls for Ctrl-C and calls the Python callback (if any) with
 /// a dict of the iteration's values. `StopIteration` stops the run (status 3); any other
 /// exception (KeyboardInterrupt included) stops it and is raised after the run.
-fn core_callback(
+pub(crate) fn core_callback(
     user: Option<Py<PyAny>>,
     interrupt: Interrupt,
     names: Vec<String>,
     sizes: Vec<usize>,
+    kinds: Vec<Param>,
 ) -> Callback {
     Box::new(move |info: &IterInfo| -> bool {
         if !interrupt.poll() {
@@ -402,7 +413,7 @@ fn core_callback(
         }
         let Some(cb) = &user else { return true };
         Python::attach(|py| {
-            let arg = match info_dict(py, info, &names, &sizes) {
+            let arg = match info_dict(py, info, &names, &sizes, &kinds) {
                 Ok(a) => a,
                 Err(e) => {
                     interrupt.fail(e.into());
@@ -421,14 +432,42 @@ fn core_callback(
     })
 }
 
-/// One estimation from Python values: the core's inputs.
-fn item_of(
+/// The Python callback, checked (None: no callback).
+fn user_callback(callback: Option<&Bound<'_, PyAny>>) -> Result<Option<Py<PyAny>>> {
+    match callback.filter(|c| !c.is_none()) {
+        Some(c) if !c.is_callable() => Err(input_err(
+            "callback",
+            format!("must be callable; got a {}", type_name(c)),
+        )),
+        Some(c) => Ok(Some(c.clone().unbind())),
+        None => Ok(None),
+    }
+}
+
+/// One estimation of a batch from Python values: the core's inputs, single-vessel or network
+/// by the kind of the problem.
+fn job_of(
     problem: &Bound<'_, PyAny>,
     obs: &Bound<'_, PyAny>,
     params: &Bound<'_, PyAny>,
     x0: Option<&Bound<'_, PyAny>>,
-) -> Result<(PyProblem, BatchItem)> {
+) -> Result<(PyProblem, Job)> {
     let pp = problem_of(problem)?;
+    if let ProblemKind::Network(np) = &pp.kind {
+        let item = crate::net_estimate::net_item_of(np, obs, params, x0)?;
+        return Ok((pp, Job::Network(item)));
+    }
+    let (pp, item) = item_of(pp, obs, params, x0)?;
+    Ok((pp, Job::Single(item)))
+}
+
+/// One single-vessel estimation from Python values: the core's inputs.
+fn item_of(
+    pp: PyProblem,
+    obs: &Bound<'_, PyAny>,
+    params: &Bound<'_, PyAny>,
+    x0: Option<&Bound<'_, PyAny>>,
+) -> Result<(PyProblem, BatchItem)> {
     let obs = obs_of(obs)?;
     let single = pp.single("estimate")?;
     let blocks = bounds_of(single, params)?;
@@ -458,34 +497,23 @@ pub fn estimate<'py>(
     callback: Option<&Bound<'py, PyAny>>,
     options: Option<&Bound<'py, PyDict>>,
 ) -> Result<Bound<'py, PyDict>> {
-    if let Ok(pp) = problem.cast::<PyProblem>() {
-        if let crate::problem::ProblemKind::Network(np) = &pp.get().kind {
-            let (mut opts, budget) = options_of(max_iter, options, "estimate")?;
-            opts.memory_budget = budget.of(pp.get());
-            return crate::network::estimate(
-                py,
-                np,
-                pp.get().memory_budget,
-                obs,
-                params,
-                x0,
-                &opts,
-            );
-        }
-    }
-    let (pp, item) = item_of(problem, obs, params, x0)?;
+    let pp = problem_of(problem)?;
     let (mut opts, budget) = options_of(max_iter, options, "estimate")?;
     opts.memory_budget = budget.of(&pp);
-    let user = match callback.filter(|c| !c.is_none()) {
-        Some(c) if !c.is_callable() => {
-            return Err(input_err(
-                "callback",
-                format!("must be callable; got a {}", type_name(c)),
-            ))
-        }
-        Some(c) => Some(c.clone().unbind()),
-        None => None,
-    };
+    let user = user_callback(callback)?;
+    if let ProblemKind::Network(np) = &pp.kind {
+        return crate::net_estimate::estimate(
+            py,
+            np,
+            pp.memory_budget,
+            obs,
+            params,
+            x0,
+            &opts,
+            user,
+        );
+    }
+    let (pp, item) = item_of(pp, obs, params, x0)?;
     let names: Vec<String> = item
         .bounds
         .iter()
@@ -496,8 +524,9 @@ pub fn estimate<'py>(
         .iter()
         .map(|b| b.param.size(&item.problem))
         .collect::<tg1d_core::Result<_>>()?;
+    let kinds = kinds_of_names(&names)?;
     let res = detached(py, |interrupt| {
-        let cb = core_callback(user, interrupt.clone(), names, sizes);
+        let cb = core_callback(user, interrupt.clone(), names, sizes, kinds);
         optim::estimate(
             &item.problem,
             &item.obs,
@@ -512,8 +541,10 @@ pub fn estimate<'py>(
 
 /// Many independent estimations in parallel on all cores (`threads=None`) or on `threads`
 /// threads (at most `tg1d_core::optim::batch::MAX_THREADS`), the GIL released: `items` is a
-/// list of `(problem, obs, params, x0)` tuples (`x0` may be None). Returns a list of result
-/// dicts, in order; the results are bitwise those of the serial runs. An item that fails
+/// list of `(problem, obs, params, x0)` tuples (`x0` may be None), single-vessel and network
+/// problems mixed at will (for a network, `obs` a list of per-vessel `tg1d.Observations` and
+/// `params` names `"<vessel>.<name>"`, as for `estimate`). Returns a list of result dicts, in
+/// order; the results are bitwise those of the serial runs and of `estimate` item by item. An item that fails
 /// becomes its exception object in the list when `return_errors=True`; otherwise the first
 /// failure is raised, of its class and with its attributes, its index in the message. Options
 /// as for `estimate` (`max_iter` among them).
@@ -557,7 +588,7 @@ pub fn estimate_batch<'py>(
             ));
         }
         let x0 = tup.get_item(3)?;
-        let (pp, item) = item_of(
+        let (pp, item) = job_of(
             &tup.get_item(0)?,
             &tup.get_item(1)?,
             &tup.get_item(2)?,
@@ -571,14 +602,25 @@ pub fn estimate_batch<'py>(
         });
         batch.push(item);
     }
-    let results = detached(py, |_| {
-        estimate_batch_with(&batch, &|k| &item_opts[k], threads)
-    })?;
+    let results = detached(py, |_| estimate_jobs(&batch, &|k| &item_opts[k], threads))?;
     let out = PyList::empty(py);
-    for (k, (r, budget)) in results.into_iter().zip(budgets).enumerate() {
-        match r {
-            Ok(r) => out.append(result_dict(py, r, budget)?)?,
-            Err(e) => {
+    for (k, ((r, budget), job)) in results.into_iter().zip(budgets).zip(&batch).enumerate() {
+        match (r, job) {
+            (Ok(JobResult::Single(r)), _) => out.append(result_dict(py, r, budget)?)?,
+            (Ok(JobResult::Network(r)), Job::Network(it)) => {
+                let kinds = crate::net_estimate::kinds_of(&it.bounds);
+                let x_start = crate::net_estimate::start_values(it)?;
+                out.append(crate::net_estimate::net_result_dict(
+                    py, r, x_start, &kinds, budget,
+                )?)?
+            }
+            (Ok(JobResult::Network(_)), Job::Single(_)) => {
+                return Err(tg1d_core::Tg1dError::Estimation(format!(
+                    "internal: items[{k}] gave a network result for a single-vessel problem"
+                ))
+                .into())
+            }
+            (Err(e), _) => {
                 let err = Error::from(e).into_pyerr_at(&format!("items[{k}]"));
                 if return_errors {
                     out.append(err.value(py))?;

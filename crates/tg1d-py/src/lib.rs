@@ -10,6 +10,7 @@ mod convert;
 mod errors;
 mod estimate;
 mod gil;
+mod net_estimate;
 mod network;
 mod observations;
 mod pickling;

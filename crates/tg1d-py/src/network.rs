@@ -418,7 +418,7 @@ pub(crate) fn net_obs_of(
         .collect()
 }
 
-fn refs(o: &[(usize, Observations)]) -> Vec<(usize, &Observations)> {
+pub(crate) fn refs(o: &[(usize, Observations)]) -> Vec<(usize, &Observations)> {
     o.iter().map(|(v, o)| (*v, o)).collect()
 }
 
@@ -445,7 +445,7 @@ pub(crate) fn all_names(p: &NetProblem) -> Vec<String> {
     out
 }
 
-fn param_of(p: &NetProblem, name: &str) -> Result<(NetParam, Param)> {
+pub(crate) fn param_of(p: &NetProblem, name: &str) -> Result<(NetParam, Param)> {
     let q = NetParam::parse(&p.network, name)?;
     NetParamSet::new(p, std::slice::from_ref(&q))?;
     let param = match &q {
@@ -523,122 +523,6 @@ pub(crate) fn with_params(
         }
     }
     Ok(p)
-}
-
-/// `tg1d.estimate` on a network problem: `params` a dict `"<vessel>.<name>"` -> `(lo, hi)`
-/// (floats, or arrays for fields), `x0` None or a dict of starts; the result as the dict the
-/// Python `EstimateResult` is built from. The local search of the single-vessel estimator
-/// (`tg1d_core::optim::estimate_network`): no global scan, no field regularization on networks.
-pub(crate) fn estimate<'py>(
-    py: Python<'py>,
-    p: &NetProblem,
-    budget: Option<usize>,
-    obs: &Bound<'py, PyAny>,
-    params: &Bound<'py, PyAny>,
-    x0: Option<&Bound<'py, PyAny>>,
-    opts: &tg1d_core::optim::EstimateOptions,
-) -> Result<Bound<'py, PyDict>> {
-    use tg1d_core::optim::{estimate_network, NetBounds};
-    let obs = net_obs_of(p, obs)?;
-    let d = params.cast::<PyDict>().map_err(|_| {
-        input_err(
-            "params",
-            format!(
-                "must be a dict \"<vessel>.<name>\" -> (lo, hi); got a {}",
-                type_name(params)
-            ),
-        )
-    })?;
-    if d.is_empty() {
-        return Err(input_err(
-            "params",
-            "is empty -- name at least one parameter, e.g. {\"aorta.r2\": (1e2, 1e5)}",
-        ));
-    }
-    let mut bounds = Vec::with_capacity(d.len());
-    let mut starts: Option<Vec<f64>> = x0.filter(|x| !x.is_none()).map(|_| Vec::new());
-    let x0d = match x0.filter(|x| !x.is_none()) {
-        Some(x) => Some(
-            x.cast::<PyDict>()
-                .map_err(|_| input_err("x0", "must be None or a dict name -> start"))?
-                .clone(),
-        ),
-        None => None,
-    };
-    for (k, v) in d.iter() {
-        let name = text(&k, "params key")?;
-        let (q, _) = param_of(p, &name)?;
-        let n = NetParamSet::new(p, std::slice::from_ref(&q))?.len();
-        let (lo, hi) = crate::estimate::bound_pair(&v, &name, n)?;
-        if let (Some(st), Some(xd)) = (starts.as_mut(), x0d.as_ref()) {
-            let x = match xd.get_item(&name)? {
-                Some(x) => scalar_or_len(&x, &format!("x0[{name:?}]"), n)?,
-                None => NetParamSet::new(p, std::slice::from_ref(&q))?.get(p)?,
-            };
-            st.extend(if x.len() == 1 && n != 1 {
-                vec![x[0]; n]
-            } else {
-                x
-            });
-        }
-        bounds.push(NetBounds { param: q, lo, hi });
-    }
-    let o = refs(&obs);
-    let r = detached(py, |_| estimate_network(p, &o, &bounds, starts, opts, None))?;
-    let out = PyDict::new(py);
-    let pd = PyDict::new(py);
-    for ((name, v), b) in tg1d_core::optim::split_blocks(&r.names, &r.sizes, &r.x)
-        .into_iter()
-        .zip(&bounds)
-    {
-        let scalar_param = match &b.param {
-            NetParam::Vessel { param, .. } => *param,
-            NetParam::Factor { .. } => Param::Alpha,
-        };
-        pd.set_item(name, param_array(py, scalar_param, v.to_vec()))?;
-    }
-    out.set_item("params", pd)?;
-    out.set_item("names", PyList::new(py, &r.names)?)?;
-    out.set_item("sizes", PyList::new(py, &r.sizes)?)?;
-    out.set_item("x", crate::convert::arr1(py, r.x.clone()))?;
-    out.set_item("fun", r.fun)?;
-    out.set_item("jac", crate::convert::arr1(py, r.jac))?;
-    out.set_item("nit", r.nit)?;
-    out.set_item("nfev", r.nfev)?;
-    out.set_item("njev", r.njev)?;
-    out.set_item("n_scan", 0)?;
-    out.set_item(
-        "x_start",
-        crate::convert::arr1(
-            py,
-            NetParamSet::new(
-                p,
-                &bounds.iter().map(|b| b.param.clone()).collect::<Vec<_>>(),
-            )?
-            .get(p)?,
-        ),
-    )?;
-    out.set_item("success", r.success)?;
-    out.set_item("status", r.status)?;
-    out.set_item("termination", r.termination.name())?;
-    out.set_item("message", r.message)?;
-    out.set_item("history", crate::convert::arr1(py, r.history))?;
-    out.set_item("trace", crate::estimate::trace_dict(py, &r.trace)?)?;
-    out.set_item("J", r.misfit.j)?;
-    out.set_item("J_rel", r.misfit.j_rel)?;
-    out.set_item("explained", r.misfit.explained)?;
-    out.set_item("active", crate::convert::arr_i8(py, r.active))?;
-    out.set_item(
-        "problem",
-        Py::new(
-            py,
-            crate::problem::PyProblem {
-                kind: crate::problem::ProblemKind::Network(r.problem),
-                memory_budget: budget,
-            },
-        )?,
-    )?;
-    Ok(out)
 }
 
 /// An openBF model (YAML, SI units) as a network problem in CGS: vessels named by `label`,
