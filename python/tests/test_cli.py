@@ -168,3 +168,48 @@ def test_run_an_openbf_network(tmp_path):
         area = data[f"{name}.area"]
         assert area.shape == (data["t"].size, data[f"{name}.z"].size) and np.all(area > 0)
     assert main(["run", str(model), "--cycles", "1", "--out", str(out), "--sites", "nope"]) == 1
+
+
+def test_demo_bifurcation_json(tmp_path):
+    """``tg1d demo --bifurcation``: Boileau 2015 test 4 to its periodic state, against 3-D, with
+    the numbers of docs/junction-gap.md (its *base* run) and the benchmark's FV scores beside."""
+    out = tmp_path / "bif"
+    r = run_cli("demo", "--bifurcation", "--json", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["case"] == "boileau2015_aortic_bifurcation" and doc["converged"] and doc["last_change"] < 1e-6
+    assert doc["n_elements"] == {"aorta": 42, "iliac_L": 42, "iliac_R": 42}  # as junction_gap.py
+    base = {"aorta_mid": (0.453, 0.914), "junction": (0.472, 1.156), "iliac_mid": (0.479, 0.573)}
+    fv = {"aorta_mid": (0.454, 0.912), "junction": (0.483, 1.107), "iliac_mid": (0.509, 0.542)}
+    for site, (p, q) in base.items():
+        e = doc["sites"][site]
+        assert e["tg1d"]["P_rms"] == pytest.approx(p, abs=1.5e-3), site
+        assert e["tg1d"]["Q_rms"] == pytest.approx(q, abs=1.5e-3), site
+        assert (e["fv"]["P_rms"], e["fv"]["Q_rms"]) == fv[site]
+        assert e["tg1d"]["P_max"] > e["tg1d"]["P_rms"] and e["tg1d"]["Q_max"] > e["tg1d"]["Q_rms"]
+    assert doc["seconds"] < 30
+    assert (out / "bifurcation.png").stat().st_size > 1000
+    assert json.loads((out / "bifurcation.json").read_text())["sites"] == doc["sites"]
+    cyc = np.load(out / "bifurcation_cycle.npz")
+    assert cyc["t"].shape == (1100,) and cyc["junction.Q_ml_s"].shape == (1100,)
+    assert not (out / "demo.json").exists()  # the SPEC 7 demo did not run
+
+
+def test_demo_bifurcation_table_and_option_errors(tmp_path, capsys):
+    assert cli.main(["demo", "--bifurcation", "--no-figures", "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "aortic bifurcation" in text and "junction" in text and "Q RMS % of max" in text
+    assert (tmp_path / "bifurcation.txt").read_text().strip() in text
+    assert cli.main(["demo", "--bifurcation", "--noise", "0.01", "--out", str(tmp_path)]) == 1
+    assert "--noise" in capsys.readouterr().err
+
+
+def test_the_bifurcation_data_ship_with_the_package():
+    from tg1d import bifurcation
+
+    d = bifurcation.load_data()
+    assert d["t"].size == 1000 and d["t_ref"].size == 1100
+    assert np.mean(d["q"]) == pytest.approx(7.9853, abs=1e-3)   # params.json: mean inflow
+    assert set(d["ref"]) == set(bifurcation.SITES)
+    size = sum(f.stat().st_size for f in bifurcation.DATA.iterdir())
+    assert size < 100_000

@@ -48,6 +48,11 @@ def _demo_row(r: Dict[str, Any]) -> Dict[str, Any]:
 def cmd_demo(args: argparse.Namespace) -> int:
     from .study import format_table, run_study
 
+    if args.bifurcation:
+        return cmd_demo_bifurcation(args)
+    args.start = _tg1d.BETA_START if args.start is None else args.start
+    args.noise = 0.0 if args.noise is None else args.noise
+    args.seed = 0 if args.seed is None else args.seed
     t0 = time.perf_counter()
     study = run_study(noise=args.noise, seed=args.seed, start=args.start, progress=_say)
     rows = [_demo_row(r) for r in study["rows"]]
@@ -82,6 +87,62 @@ def cmd_demo(args: argparse.Namespace) -> int:
             )
             for p in paths:
                 _say(f"wrote {p}")
+    _say(f"done in {time.perf_counter() - t0:.1f} s; outputs in {out}")
+    return 0
+
+
+def bifurcation_table(res: Dict[str, Any]) -> str:
+    """The demo's table: tg1d and the benchmark's FV scheme against 3-D at the three sites."""
+    names = {"aorta_mid": "aorta midpoint", "junction": "junction", "iliac_mid": "iliac midpoint"}
+    lines = [f"{'site':<16}{'P RMS %':>9}{'FV':>8}{'Q RMS % of max':>16}{'FV':>8}{'P max %':>9}{'Q max %':>9}"]
+    for s, e in res["errors"].items():
+        fv = res["fv"][s]
+        lines.append(f"{names[s]:<16}{e['P_rms']:>9.3f}{fv['P_rms']:>8.3f}{e['Q_rms']:>16.3f}{fv['Q_rms']:>8.3f}"
+                     f"{e['P_max']:>9.3f}{e['Q_max']:>9.3f}")
+    return "\n".join(lines)
+
+
+def cmd_demo_bifurcation(args: argparse.Namespace) -> int:
+    """``tg1d demo --bifurcation``: Boileau et al. 2015 test 4 against 3-D (tg1d.bifurcation)."""
+    from . import bifurcation
+
+    for opt in ("start", "noise", "seed"):
+        if getattr(args, opt) is not None:
+            raise _tg1d.InputError(f"invalid input `--{opt}`: belongs to the SPEC section 7 demo, not to --bifurcation "
+                                   "-- remove it")
+    t0 = time.perf_counter()
+    _say("Boileau et al. 2015 test 4 (aortic bifurcation): cycles to the periodic state ...")
+    res = bifurcation.run(progress=_say)
+    doc = {
+        "case": "boileau2015_aortic_bifurcation",
+        "sites": {s: {"tg1d": res["errors"][s], "fv": res["fv"][s]} for s in res["errors"]},
+        "cycles": res["cycles"], "converged": res["converged"], "last_change": res["changes"][-1],
+        "extrapolations": res["extrapolations"], "h": res["h"], "dt": res["dt"],
+        "n_elements": res["n_elements"], "seconds": res["seconds"],
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bifurcation.json").write_text(json.dumps(_jsonable(doc), indent=1))
+    table = bifurcation_table(res)
+    (out / "bifurcation.txt").write_text(table + "\n")
+    np.savez(out / "bifurcation_cycle.npz", t=res["t"],
+             **{f"{s}.{k}": v for s in res["model"] for k, v in zip(("P_kPa", "Q_ml_s"), res["model"][s])},
+             **{f"{s}.{k}_3d": v for s in res["ref"] for k, v in zip(("P_kPa", "Q_ml_s"), res["ref"][s])})
+    if args.json:
+        print(json.dumps(_jsonable(doc)))
+    else:
+        print(f"Boileau et al. 2015 test 4, aortic bifurcation: tg1d (h = {res['h'] * 10:g} mm, dt = {res['dt'] * 1e3:g} ms, "
+              f"periodic after {res['cycles']} cycles) and the benchmark's FV scheme against 3-D")
+        print(table)
+    if args.no_figures:
+        _say("figures skipped (--no-figures)")
+    else:
+        from . import plots
+
+        if not plots.available():
+            _say("matplotlib is not installed: figures skipped (pip install 'tg1d[plot]')")
+        else:
+            _say(f"wrote {bifurcation.figure(res, out / 'bifurcation.png')}")
     _say(f"done in {time.perf_counter() - t0:.1f} s; outputs in {out}")
     return 0
 
@@ -238,12 +299,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="tg1d", description="1-D blood flow: simulation, adjoint, estimation")
     ap.add_argument("--version", action="version", version=f"tg1d {_tg1d.__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
-    d = sub.add_parser("demo", help="the study of SPEC section 7 (the paper's tables 1-2 and figures 4-7)")
+    d = sub.add_parser("demo", help="the study of SPEC section 7 (the paper's tables 1-2 and figures 4-7), "
+                                    "or with --bifurcation the aortic bifurcation of Boileau et al. 2015 against 3-D")
     d.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     d.add_argument("--out", default="tg1d-demo-out", help="directory for the figures (default: tg1d-demo-out)")
-    d.add_argument("--start", type=float, default=_tg1d.BETA_START, help="starting beta (default 2.5e5)")
-    d.add_argument("--noise", type=float, default=0.0, help="noise level, a fraction of the range (0.01 = 1%%)")
-    d.add_argument("--seed", type=int, default=0, help="seed of the noise")
+    d.add_argument("--bifurcation", action="store_true",
+                   help="the aortic bifurcation (Boileau et al. 2015 test 4) to its periodic state, against 3-D")
+    d.add_argument("--start", type=float, default=None, help="starting beta (default 2.5e5)")
+    d.add_argument("--noise", type=float, default=None, help="noise level, a fraction of the range (0.01 = 1%%)")
+    d.add_argument("--seed", type=int, default=None, help="seed of the noise (default 0)")
     d.add_argument("--no-figures", action="store_true", help="skip the figures")
     d.set_defaults(func=cmd_demo)
     r = sub.add_parser("run", help="simulate / estimate as a TOML configuration says, or simulate an openBF model")
