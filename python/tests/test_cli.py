@@ -208,8 +208,154 @@ def test_the_bifurcation_data_ship_with_the_package():
     from tg1d import bifurcation
 
     d = bifurcation.load_data()
-    assert d["t"].size == 1000 and d["t_ref"].size == 1100
-    assert np.mean(d["q"]) == pytest.approx(7.9853, abs=1e-3)   # params.json: mean inflow
+    assert d["t"].size == 1001 and d["t"][-1] == 1.1 and d["q"][-1] == d["q"][0] and d["t_ref"].size == 1100
+    assert np.mean(d["q"][:-1]) == pytest.approx(7.9853, abs=1e-3)   # params.json: mean inflow
     assert set(d["ref"]) == set(bifurcation.SITES)
     size = sum(f.stat().st_size for f in bifurcation.DATA.iterdir())
     assert size < 100_000
+
+
+# -- network configurations (tg1d.netconfig) ----------------------------------------------------
+
+NET = """
+[vessels.a]
+length = 1.0
+n_elements = 10
+area0 = 0.8
+beta0 = 3e5
+[vessels.b]
+length = 0.8
+n_elements = 8
+area0 = 0.5
+beta0 = 4e5
+[vessels.c]
+length = 0.7
+n_elements = 7
+area0 = 0.4
+beta0 = 4.5e5
+[[junctions]]
+parents = ["a"]
+children = ["b", "c"]
+pressure = "static"
+[inlets.a]
+type = "flux"
+t = [0.0, 0.002, 0.004, 0.006, 0.01]
+values = [0.0, 10.0, 4.0, 0.0, 0.0]
+[outlets.b]
+type = "windkessel"
+r1 = 1500.0
+c = 3e-5
+r2 = 2e4
+[outlets.c]
+type = "reflection"
+rt = 0.3
+[time]
+dt = 2e-5
+n_steps = 400
+"""
+
+OBS_B = "t,z,area,flux\n0.002,0.4,,1.0\n0.004,0.4,,2.0\n0.006,0.4,,1.5\n"
+
+
+def test_network_config_builds_the_network_of_the_python_api(tmp_path):
+    c = config.load(write(tmp_path, NET))
+    assert c.is_network and c.sites == ["a", "b", "c"]
+    p = c.build_problem()
+    v = lambda length, n, a0, b0: tg1d.Vessel(length=length, n_elements=n, area0=a0, beta0=b0)
+    net = tg1d.Network(
+        vessels={"a": v(1.0, 10, 0.8, 3e5), "b": v(0.8, 8, 0.5, 4e5), "c": v(0.7, 7, 0.4, 4.5e5)},
+        junctions=[tg1d.Junction(parents=["a"], children=["b", "c"], pressure="static")],
+        inlets={"a": tg1d.Flux([0.0, 0.002, 0.004, 0.006, 0.01], [0.0, 10.0, 4.0, 0.0, 0.0])},
+        outlets={"b": tg1d.Windkessel(r1=1500.0, c=3e-5, r2=2e4), "c": tg1d.Reflection(rt=0.3)},
+    )
+    assert p == tg1d.Problem(net, dt=2e-5, n_steps=400)
+    assert c.build_observations() is None and c.estimate_kwargs() is None
+    # observations per vessel (pressure in the fifth column), dotted and quoted parameter names
+    (tmp_path / "b.csv").write_text(OBS_B)
+    (tmp_path / "a.csv").write_text("t,z,area,flux,pressure\n0.003,0.5,,,2000\n0.005,0.5,,,1500\n")
+    text = NET + """
+[[observations]]
+vessel = "b"
+file = "b.csv"
+[[observations]]
+vessel = "a"
+file = "a.csv"
+weight_pressure = 1e-6
+[estimate]
+max_iter = 5
+[estimate.params]
+"b.r1" = [100.0, 5000.0]
+c.rt = [-0.9, 0.9]
+[estimate.x0]
+c.rt = 0.1
+"""
+    c = config.load(write(tmp_path, text))
+    obs = c.build_observations()
+    assert [o.vessel for o in obs] == ["b", "a"]
+    assert obs[1].pressure is not None and np.all(np.isnan(obs[1].flux))
+    kw = c.estimate_kwargs()
+    assert set(kw["params"]) == {"b.r1", "c.rt"} and kw["x0"] == {"c.rt": 0.1} and kw["max_iter"] == 5
+    res = tg1d.estimate(p, obs, **kw)
+    assert res.nit >= 1 and set(res.params) == {"b.r1", "c.rt"}
+
+
+OBS = '\n[[observations]]\nvessel = "b"\nfile = "b.csv"\n'
+EST = '\n[estimate]\n[estimate.params]\n'
+
+
+@pytest.mark.parametrize("text,key,fix", [
+    (NET.replace("length = 1.0", "lenght = 1.0"), "vessels.a.lenght", "did you mean `length`"),
+    (NET.replace('children = ["b", "c"]', 'children = ["b", "cc"]'), "junctions[0].children[1]", "did you mean 'c'"),
+    (NET.replace('children = ["b", "c"]', 'children = "b"'), "junctions[0].children", "list of vessel names"),
+    (NET.replace('pressure = "static"', 'pressure = "dynamic"'), "junctions[0].pressure", "\"total\" or \"static\""),
+    (NET.replace("[outlets.c]\ntype = \"reflection\"\nrt = 0.3\n", ""), "network", "no condition and no junction"),
+    (NET.replace("[outlets.c]", "[outlets.d]"), "outlets.d", "is no vessel"),
+    (NET.replace("rt = 0.3", "rt = 1.5"), "outlets.c.rt", "[-1, 1]"),
+    (NET.replace("[inlets.a]\ntype = \"flux\"", "[inlets.a]\ntype = \"reflection\""), "inlets.a.type", "outlet condition"),
+    (NET + "\n[vessel]\nlength = 1.0\n", "vessel", "single vessel"),
+    (NET.replace("[time]\ndt = 2e-5\n", "[time]\n"), "time.dt", "add dt"),
+    (NET.replace("[vessels.c]", "[vessels.\"c.1\"]"), "vessels.c.1", "no '.'"),
+    (NET + OBS.replace('vessel = "b"\n', ""), "observations[0].vessel", "is missing"),
+    (NET + OBS.replace('vessel = "b"', 'vessel = "q"'), "observations[0].vessel", "is no vessel"),
+    (NET + OBS.replace('b.csv', 'far.csv'), "observations[0].file", "lie outside vessel 'b'"),
+    (NET + OBS.replace('b.csv', 'late.csv'), "observations[0].file", "lie outside the run"),
+    (NET + OBS + "weight_pressure = 1.0\n", "observations[0].weight_pressure", "no pressure column"),
+    (NET + EST + '"b.r1" = [1.0, 2.0]\n', "estimate", "needs observations"),
+    (NET + OBS + EST + '"zz.r1" = [1.0, 2.0]\n', "estimate.params.zz.r1", "is no vessel"),
+    (NET + OBS + EST + '"b.rr1" = [1.0, 2.0]\n', "estimate.params.b.rr1", "did you mean `b.r1`"),
+    (NET + OBS + EST + '"c.r1" = [1.0, 2.0]\n', "estimate.params.c.r1", "Windkessel"),
+    (NET + OBS + EST + 'r1 = [1.0, 2.0]\n', "estimate.params.r1", "\"<vessel>.<name>\""),
+    (NET + OBS + EST + '"b.r1" = [1.0, 2.0]\n[estimate.x0]\n"c.rt" = 0.1\n', "estimate.x0.c.rt", "not estimated"),
+    (NET + "\n[output]\nsites = [\"a\", \"x\"]\n", "output.sites[1]", "is no vessel"),
+])
+def test_network_config_errors_name_the_file_and_the_key(tmp_path, text, key, fix):
+    (tmp_path / "b.csv").write_text(OBS_B)
+    (tmp_path / "far.csv").write_text("t,z,area,flux\n0.002,0.9,,1.0\n")
+    (tmp_path / "late.csv").write_text("t,z,area,flux\n0.02,0.4,,1.0\n")
+    with pytest.raises(config.ConfigError) as e:
+        config.load(write(tmp_path, text))
+    msg = str(e.value)
+    assert f"`{key}`" in msg and fix in msg and str(tmp_path / "c.toml") in msg, msg
+    assert isinstance(e.value, tg1d.InputError)
+
+
+def test_run_the_shipped_network_example(tmp_path, capsys):
+    """``tg1d run bifurcation.toml``: the Boileau bifurcation's iliac resistances r1 recovered
+    from their twin's data (flux at the iliac midpoints, pressure at the aorta midpoint)."""
+    cfg = tg1d.examples.BIFURCATION
+    assert cli.main(["run", str(cfg), "--out", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    est = doc["estimate"]
+    assert est["success"], est["message"]
+    assert est["params"]["iliac_L.r1"] == pytest.approx(1000.0, rel=1e-5)
+    assert est["params"]["iliac_R.r1"] == pytest.approx(450.0, rel=1e-5)
+    assert doc["vessels"] == ["aorta", "iliac_L", "iliac_R"] and doc["start"]["J_rel"] > 1e-3
+    for f in ("result.json", "result.npz", "simulation.npz", "sites.png", "summary.json"):
+        assert (tmp_path / f).exists(), f
+    res = tg1d.load_result(tmp_path / "result")
+    assert res.problem.network is not None and res.problem.get_param("iliac_R.r1") == pytest.approx(450.0, rel=1e-5)
+    sim = np.load(tmp_path / "simulation.npz")
+    assert sim["iliac_L.flux"].shape == (sim["t"].size, 43)
+    # the openBF-only options are refused for a TOML network
+    assert cli.main(["run", str(cfg), "--out", str(tmp_path), "--dt", "1e-4"]) == 1
+    assert "--dt" in capsys.readouterr().err

@@ -9,7 +9,7 @@ relative pressure error, and the RMS of the flow error as a percentage of the 3-
 ``max |Q|``. The benchmark's own 1-D finite-volume scheme scores ``FV_VS_3D`` on them.
 
 The data ship with the package (``tg1d/examples/boileau_bifurcation/``, 83 kB): the inflow
-(1000 samples, 10 digits) and the 3-D pressure and flow at the three sites (1 ms, all digits;
+(1000 samples, 10 digits, and the first repeated at the period's end) and the 3-D pressure and flow at the three sites (1 ms, all digits;
 the radius column and the FV files of the benchmark are not shipped, FV's scores are the
 constants below, recomputed from its files in ``docs/junction-gap.md``).
 
@@ -65,9 +65,10 @@ _KPA = 1e4  # dyn/cm^2 per kPa
 
 
 def load_data() -> Dict[str, np.ndarray]:
-    """The shipped inflow (``t``, ``q`` in s, ml/s) and the 3-D results (``ref``: site ->
+    """The shipped inflow (``t``, ``q`` in s, ml/s; 1001 samples, the last at ``t = 1.1`` s
+    repeating the first) and the 3-D results (``ref``: site ->
     ``(P kPa, Q ml/s)`` on ``t_ref``, 1 ms over one cycle)."""
-    inflow = np.loadtxt(DATA / "inflow.csv", delimiter=",", comments="#", skiprows=3)
+    inflow = np.loadtxt(DATA / "inflow.csv", delimiter=",", comments="#", skiprows=4)
     ref = np.loadtxt(DATA / "reference_3d.csv", delimiter=",", comments="#", skiprows=3)
     out: Dict[str, Any] = {"t": inflow[:, 0], "q": inflow[:, 1], "t_ref": ref[:, 0], "ref": {}}
     for k, site in enumerate(SITES):
@@ -84,8 +85,7 @@ def build_problem(h: float = 0.2, dt: float = 1e-4, initial: Optional[Dict[str, 
     """The bifurcation as a network problem of one cycle (``round(PERIOD / dt)`` steps) with
     elements of about ``h`` cm; ``initial`` None starts at rest."""
     d = load_data()
-    t = np.append(d["t"], PERIOD)         # one period: the last sample repeats the first
-    q = np.append(d["q"], d["q"][0])
+    t, q = d["t"], d["q"]                  # one period: the last sample repeats the first
     vessels = {}
     for name, (length, rd, beta0) in _VESSELS.items():
         vessels[name] = _tg1d.Vessel(length=length, n_elements=_elements(length, h), area0=math.pi * rd * rd,
@@ -103,7 +103,7 @@ def build_problem(h: float = 0.2, dt: float = 1e-4, initial: Optional[Dict[str, 
 def _mean_pressure_state(problem) -> Dict[str, Any]:
     """Every vessel at rest at the mean arterial pressure (Q_mean (R1 + R2) / 2): closer to the
     periodic state than the diastolic rest state."""
-    qmean = float(np.mean(load_data()["q"]))
+    qmean = float(np.mean(load_data()["q"][:-1]))
     p = qmean * (_WK["r1"] + _WK["r2"]) / 2.0
     out = {}
     for name, v in problem.network.vessels.items():

@@ -170,12 +170,62 @@ def _network_figure(sim, sites, path: Path) -> Path:
     return path
 
 
+def _network_outputs(sim, net, sites, out: Path, summary: Dict[str, Any], save: bool = True,
+                     figures: bool = True) -> None:
+    """Per-vessel arrays (``simulation.npz``: ``t`` and ``<vessel>.z/area/flux/pressure``) and the
+    figure at the sites' midpoints; their paths appended to ``summary["outputs"]``."""
+    outputs = summary["outputs"]
+    if save:
+        arrays = {"t": sim.t}
+        for name in net.names:
+            v = sim[name]
+            arrays[f"{name}.z"] = v.z
+            arrays[f"{name}.area"] = v.area
+            arrays[f"{name}.flux"] = v.flux
+            arrays[f"{name}.pressure"] = v.pressure
+        p = out / "simulation.npz"
+        np.savez(p, **arrays)
+        outputs.append(str(p))
+    if figures:
+        from . import plots
+
+        if plots.available():
+            outputs.append(str(_network_figure(sim, sites, out / "sites.png")))
+        else:
+            _say("matplotlib is not installed: figures skipped (pip install 'tg1d[plot]')")
+
+
+def _finish(args: argparse.Namespace, out: Path, summary: Dict[str, Any], t0: float) -> int:
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    summary["outputs"].append(str(out / "summary.json"))
+    if args.json:
+        print(json.dumps(_jsonable(summary)))
+    else:
+        if "estimate" in summary:
+            e = summary["estimate"]
+            print(f"estimate: {e['message']} (success {e['success']}, {e['nit']} iterations, {e['nfev']} evaluations)")
+            for k, v in e["params"].items():
+                print(f"  {k} = {v}")
+            print(f"  J_rel = {e['J_rel']:.3e}, 1 - sqrt(J_rel) = {e['explained']:.6f}")
+        elif "start" in summary:
+            print(f"misfit: J = {summary['start']['J']:.6e}, J_rel = {summary['start']['J_rel']:.3e}")
+        for p in summary["outputs"]:
+            print(f"wrote {p}")
+    _say(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _out_dir(given: Optional[str], default: Path) -> Path:
+    out = Path(given) if given else default
+    if out.exists() and not out.is_dir():
+        raise _tg1d.InputError(f"invalid input `--out`: {out} exists and is not a directory")
+    return out
+
+
 def cmd_run_network(args: argparse.Namespace) -> int:
     """``tg1d run MODEL.yaml``: an openBF network, simulated; per-vessel results and a figure."""
     t0 = time.perf_counter()
-    out = Path(args.out) if args.out else Path("tg1d-run-out")
-    if out.exists() and not out.is_dir():
-        raise _tg1d.InputError(f"invalid input `--out`: {out} exists and is not a directory")
+    out = _out_dir(args.out, Path("tg1d-run-out"))
     problem = _tg1d.load_openbf(args.config, dt=args.dt, n_cycles=args.cycles)
     net = problem.network
     sites = args.sites.split(",") if args.sites else net.names[: min(8, len(net))]
@@ -187,34 +237,66 @@ def cmd_run_network(args: argparse.Namespace) -> int:
          f"{problem.n_steps} steps ({problem.t_end:.3f} s)")
     out.mkdir(parents=True, exist_ok=True)
     sim = problem.simulate(every=every)
-    arrays = {"t": sim.t}
-    for name in net.names:
-        v = sim[name]
-        arrays[f"{name}.z"] = v.z
-        arrays[f"{name}.area"] = v.area
-        arrays[f"{name}.flux"] = v.flux
-        arrays[f"{name}.pressure"] = v.pressure
-    outputs = []
-    p = out / "simulation.npz"
-    np.savez(p, **arrays)
-    outputs.append(str(p))
     summary: Dict[str, Any] = {"model": str(args.config), "vessels": net.names, "dt": problem.dt,
-                               "n_steps": problem.n_steps, "outputs": outputs}
-    from . import plots
+                               "n_steps": problem.n_steps, "outputs": []}
+    _network_outputs(sim, net, sites, out, summary)
+    return _finish(args, out, summary, t0)
 
-    if plots.available():
-        outputs.append(str(_network_figure(sim, sites, out / "sites.png")))
-    else:
-        _say("matplotlib is not installed: figures skipped (pip install 'tg1d[plot]')")
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
-    outputs.append(str(out / "summary.json"))
-    if args.json:
-        print(json.dumps(_jsonable(summary)))
-    else:
-        for o in outputs:
-            print(f"wrote {o}")
-    _say(f"done in {time.perf_counter() - t0:.1f} s")
-    return 0
+
+def _estimate_summary(res) -> Dict[str, Any]:
+    return {
+        "params": _jsonable(res.params),
+        "J": res.J,
+        "J_rel": res.J_rel,
+        "explained": res.explained,
+        "nit": res.nit,
+        "nfev": res.nfev,
+        "njev": res.njev,
+        "success": res.success,
+        "status": res.status,
+        "message": res.message,
+    }
+
+
+def _progress(r) -> None:
+    _say(f"  iteration {r.nit}: J = {r.fun:.6e}, " + ", ".join(
+        f"{k} = {np.array2string(np.asarray(v), precision=6, threshold=4)}" for k, v in r.params.items()))
+
+
+def cmd_run_netconfig(args: argparse.Namespace, cfg) -> int:
+    """``tg1d run CONFIG.toml`` for a network configuration (tg1d.netconfig): simulate, or
+    estimate and simulate the estimate; per-vessel arrays, the sites figure, the result."""
+    from ._result import estimate
+
+    for opt in ("dt", "cycles", "every", "sites"):
+        if getattr(args, opt) is not None:
+            raise _tg1d.InputError(f"invalid input `--{opt}`: is an option for openBF models -- set it in the "
+                                   f"configuration file instead ([time], [output])")
+    t0 = time.perf_counter()
+    out = _out_dir(args.out, cfg.out_dir)
+    problem = cfg.build_problem()
+    obs = cfg.build_observations()
+    net = problem.network
+    _say(f"{args.config}: {len(net)} vessels, {len(net.junctions)} junctions, dt = {problem.dt:.3e} s, "
+         f"{problem.n_steps} steps")
+    out.mkdir(parents=True, exist_ok=True)
+    summary: Dict[str, Any] = {"config": str(args.config), "vessels": net.names, "outputs": []}
+    fitted = problem
+    if obs is not None:
+        m = problem.misfit(obs)
+        summary["start"] = {"J": m.J, "J_rel": m.J_rel, "explained": m.explained}
+        _say(f"observations on {', '.join(o.vessel for o in obs)}; at the start J_rel = {m.J_rel:.3e}")
+    kw = cfg.estimate_kwargs()
+    if kw is not None:
+        _say(f"estimating {', '.join(kw['params'])} ...")
+        res = estimate(problem, obs, callback=_progress, **kw)
+        fitted = res.problem
+        summary["outputs"] += [str(p) for p in res.save(out / "result")]
+        summary["estimate"] = _estimate_summary(res)
+    sim = fitted.simulate(every=int(cfg.output.get("simulate_every", 10)))
+    _network_outputs(sim, net, cfg.sites, out, summary, save=cfg.output.get("save_simulation", True),
+                     figures=cfg.output.get("figures", True))
+    return _finish(args, out, summary, t0)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -225,6 +307,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         return cmd_run_network(args)
     t0 = time.perf_counter()
     cfg = cfgmod.load(args.config)
+    if getattr(cfg, "is_network", False):
+        return cmd_run_netconfig(args, cfg)
     out = Path(args.out) if args.out else cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
     problem = cfg.build_problem()

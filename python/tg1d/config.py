@@ -55,7 +55,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -70,7 +70,10 @@ else:  # pragma: no cover - exercised on Python < 3.11 only
     except ImportError:  # pragma: no cover
         tomllib = None  # type: ignore[assignment]
 
-__all__ = ["ConfigError", "Config", "load", "parse"]
+__all__ = ["ConfigError", "Config", "load", "parse", "build_condition", "build_observations"]
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .netconfig import NetConfig
 
 
 class ConfigError(InputError):
@@ -83,14 +86,14 @@ _SECTIONS: Dict[str, Tuple[str, ...]] = {
         "friction", "density", "external_pressure",
     ),
     "inlet": ("type", "file", "t", "values", "periodic", "columns"),
-    "outlet": ("type", "file", "t", "values", "periodic", "columns", "r1", "c", "r2", "p_out"),
+    "outlet": ("type", "file", "t", "values", "periodic", "columns", "r1", "c", "r2", "p_out", "rt"),
     "time": ("dt", "n_steps", "memory_budget"),
-    "observations": ("file", "weight_area", "weight_flux"),
+    "observations": ("file", "weight_area", "weight_flux", "weight_pressure"),
     "estimate": ("params", "x0", "max_iter", "gtol", "ftol", "maxcor", "maxls", "global_search", "regularization"),
     "output": ("dir", "figures", "simulate_every", "save_simulation"),
 }
 _REQUIRED_SECTIONS = ("vessel", "inlet", "outlet", "time")
-_CONDITION_TYPES = ("flux", "pressure", "area", "nonreflecting", "windkessel")
+_CONDITION_TYPES = ("flux", "pressure", "area", "nonreflecting", "windkessel", "reflection")
 
 
 @dataclass
@@ -113,14 +116,7 @@ class Config:
         return _tg1d.Vessel(**kw)
 
     def _condition(self, place: str, spec: Dict[str, Any]):
-        kind = spec["type"]
-        if kind == "nonreflecting":
-            return _tg1d.NonReflecting()
-        if kind == "windkessel":
-            return _tg1d.Windkessel(r1=spec["r1"], c=spec["c"], r2=spec["r2"], p_out=spec.get("p_out", 0.0))
-        t, v = spec["_t"], spec["_values"]
-        cls = {"flux": _tg1d.Flux, "pressure": _tg1d.Pressure, "area": _tg1d.Area}[kind]
-        return cls(t, v, periodic=spec.get("periodic", False))
+        return build_condition(spec)
 
     def build_problem(self) -> "_tg1d.Problem":
         return _tg1d.Problem(
@@ -135,11 +131,7 @@ class Config:
     def build_observations(self) -> Optional["_tg1d.Observations"]:
         if self.observations is None:
             return None
-        o = self.observations
-        return _tg1d.Observations(
-            z=o["_z"], t=o["_t"], area=o["_area"], flux=o["_flux"],
-            weight_area=o.get("weight_area", 1.0), weight_flux=o.get("weight_flux", 1.0),
-        )
+        return build_observations(self.observations)
 
     def estimate_kwargs(self) -> Optional[Dict[str, Any]]:
         if self.estimate is None:
@@ -162,6 +154,34 @@ class Config:
         return d if d.is_absolute() else self.path.parent / d
 
 
+def build_condition(spec: Dict[str, Any]):
+    """The tg1d condition of a validated [inlet] / [outlet] table."""
+    kind = spec["type"]
+    if kind == "nonreflecting":
+        return _tg1d.NonReflecting()
+    if kind == "windkessel":
+        return _tg1d.Windkessel(r1=spec["r1"], c=spec["c"], r2=spec["r2"], p_out=spec.get("p_out", 0.0))
+    if kind == "reflection":
+        return _tg1d.Reflection(rt=spec["rt"])
+    t, v = spec["_t"], spec["_values"]
+    cls = {"flux": _tg1d.Flux, "pressure": _tg1d.Pressure, "area": _tg1d.Area}[kind]
+    return cls(t, v, periodic=spec.get("periodic", False))
+
+
+def build_observations(o: Dict[str, Any], vessel: Optional[str] = None) -> "_tg1d.Observations":
+    """The tg1d.Observations of a validated [observations] table."""
+    kw: Dict[str, Any] = {}
+    if o.get("_pressure") is not None:
+        kw["pressure"] = o["_pressure"]
+        kw["weight_pressure"] = o.get("weight_pressure", 1.0)
+    if vessel is not None:
+        kw["vessel"] = vessel
+    return _tg1d.Observations(
+        z=o["_z"], t=o["_t"], area=o["_area"], flux=o["_flux"],
+        weight_area=o.get("weight_area", 1.0), weight_flux=o.get("weight_flux", 1.0), **kw,
+    )
+
+
 def _bound(x: Any) -> Any:
     if isinstance(x, str) and x.lower() in ("none", "inf", "-inf"):
         return None
@@ -175,10 +195,11 @@ def _err(path: Path, key: str, msg: str) -> ConfigError:
     return ConfigError(f"invalid input `{key}` in {path}: {msg}")
 
 
-def _check_keys(path: Path, section: str, table: Any) -> None:
+def _check_keys(path: Path, section: str, table: Any, known: Optional[Sequence[str]] = None) -> None:
+    """``table`` is a table of known keys (``known``, default those of ``[section]``)."""
     if not isinstance(table, dict):
         raise _err(path, section, f"must be a table: write [{section}] and its keys below it")
-    known = _SECTIONS[section]
+    known = tuple(_SECTIONS[section] if known is None else known)
     for k in table:
         if k not in known:
             close = difflib.get_close_matches(k, known, n=1)
@@ -208,7 +229,9 @@ def _number_or_list(path: Path, key: str, v: Any) -> Any:
     return _number(path, key, v)
 
 
-def _read_columns(path: Path, key: str, file: Path, ncols: int) -> np.ndarray:
+def _read_columns(path: Path, key: str, file: Path, ncols: int, optional: int = 0) -> np.ndarray:
+    """The numeric rows of a CSV file: at least ``ncols`` columns, ``optional`` more kept when
+    present (missing ones NaN)."""
     if not file.is_file():
         what = "is a directory, not a file" if file.is_dir() else "does not exist"
         raise _err(path, key, f"file {file} {what} -- give the path of a CSV file, relative to the config file")
@@ -229,7 +252,8 @@ def _read_columns(path: Path, key: str, file: Path, ncols: int) -> np.ndarray:
                 raise _err(path, key, f"{file}:{lineno}: not a number in {rec!r}") from None
             if len(vals) < ncols:
                 raise _err(path, key, f"{file}:{lineno}: expected {ncols} columns, found {len(vals)}")
-            rows.append(vals[:ncols])
+            vals = vals[: ncols + optional]
+            rows.append(vals + [math.nan] * (ncols + optional - len(vals)))
     if not rows:
         raise _err(path, key, f"{file} holds no data rows")
     return np.asarray(rows, dtype=float)
@@ -247,8 +271,23 @@ def _series(path: Path, place: str, spec: Dict[str, Any]) -> None:
         if extra:
             raise _err(path, f"{place}.{extra[0]}", "a non-reflecting condition takes no data -- remove the key")
         return
+    is_outlet = place.split(".")[0] in ("outlet", "outlets")
+    if kind == "reflection":
+        if not is_outlet:
+            raise _err(path, f"{place}.type", "a reflection is an outlet condition")
+        extra = [k for k in spec if k not in ("type", "rt")]
+        if extra:
+            raise _err(path, f"{place}.{extra[0]}", "a reflection outlet takes only rt -- remove the key")
+        if "rt" not in spec:
+            raise _err(path, f"{place}.rt", "is missing -- a reflection outlet needs rt (in [-1, 1])")
+        rt = _number(path, f"{place}.rt", spec["rt"])
+        if not -1.0 <= rt <= 1.0:
+            raise _err(path, f"{place}.rt", f"must lie in [-1, 1]; got {rt}")
+        return
+    if "rt" in spec:
+        raise _err(path, f"{place}.rt", f"belongs to a reflection outlet, not to a {kind} condition -- remove it")
     if kind == "windkessel":
-        if place != "outlet":
+        if not is_outlet:
             raise _err(path, f"{place}.type", "a Windkessel is an outlet condition")
         for k in ("r1", "c", "r2"):
             if k not in spec:
@@ -281,12 +320,12 @@ def _series(path: Path, place: str, spec: Dict[str, Any]) -> None:
         raise _err(path, f"{place}.periodic", "must be true or false")
 
 
-def _observations(path: Path, o: Dict[str, Any]) -> None:
+def _observations(path: Path, o: Dict[str, Any], place: str = "observations") -> None:
     if "file" not in o:
-        raise _err(path, "observations.file", "is missing -- give a CSV file with columns t, z, area, flux")
+        raise _err(path, f"{place}.file", "is missing -- give a CSV file with columns t, z, area, flux[, pressure]")
     if not isinstance(o["file"], str):
-        raise _err(path, "observations.file", "must be a string (a path relative to the config file)")
-    data = _read_columns(path, "observations.file", path.parent / o["file"], 4)
+        raise _err(path, f"{place}.file", "must be a string (a path relative to the config file)")
+    data = _read_columns(path, f"{place}.file", path.parent / o["file"], 4, optional=1)
     t, z = data[:, 0], data[:, 1]
     ts, zs = np.unique(t), np.unique(z)
     area = np.full((ts.size, zs.size), np.nan)
@@ -295,30 +334,41 @@ def _observations(path: Path, o: Dict[str, Any]) -> None:
     seen = np.zeros(area.shape, dtype=bool)
     for r, (k, j) in enumerate(zip(it, iz)):
         if seen[k, j]:
-            raise _err(path, "observations.file", f"row {r + 1}: (t = {t[r]}, z = {z[r]}) appears twice -- one row per pair")
+            raise _err(path, f"{place}.file", f"row {r + 1}: (t = {t[r]}, z = {z[r]}) appears twice -- one row per pair")
         seen[k, j] = True
     area[it, iz] = data[:, 2]
     flux[it, iz] = data[:, 3]
-    o["_t"], o["_z"], o["_area"], o["_flux"] = ts, zs, area, flux
-    for k in ("weight_area", "weight_flux"):
+    pressure = None
+    if np.any(np.isfinite(data[:, 4])):  # the optional fifth column
+        pressure = np.full(area.shape, np.nan)
+        pressure[it, iz] = data[:, 4]
+    elif "weight_pressure" in o:
+        raise _err(path, f"{place}.weight_pressure", "is given but the file has no pressure column (the fifth) -- "
+                   "add it or remove the key")
+    o["_t"], o["_z"], o["_area"], o["_flux"], o["_pressure"] = ts, zs, area, flux, pressure
+    for k in ("weight_area", "weight_flux", "weight_pressure"):
         if k in o:
-            w = _number(path, f"observations.{k}", o[k])
+            w = _number(path, f"{place}.{k}", o[k])
             if w < 0:
-                raise _err(path, f"observations.{k}", f"must be >= 0; got {w}")
+                raise _err(path, f"{place}.{k}", f"must be >= 0; got {w}")
 
 
-def _estimate(path: Path, e: Dict[str, Any]) -> None:
+def _check_single_param(path: Path, key: str, name: str) -> None:
+    if name not in _tg1d.PARAM_NAMES:
+        close = difflib.get_close_matches(name, _tg1d.PARAM_NAMES, n=1)
+        hint = f" -- did you mean `{close[0]}`?" if close else ""
+        raise _err(path, key, f"unknown parameter{hint} (known: {', '.join(_tg1d.PARAM_NAMES)})")
+
+
+def _estimate(path: Path, e: Dict[str, Any], check_name=_check_single_param, example: str = "beta = [1e4, 2e6]") -> None:
     params = e.get("params")
     if params is None:
-        raise _err(path, "estimate.params", "is missing -- add [estimate.params] with e.g. beta = [1e4, 2e6]")
+        raise _err(path, "estimate.params", f"is missing -- add [estimate.params] with e.g. {example}")
     if not isinstance(params, dict) or not params:
-        raise _err(path, "estimate.params", "must be a table name = [lo, hi], e.g. beta = [1e4, 2e6]")
+        raise _err(path, "estimate.params", f"must be a table name = [lo, hi], e.g. {example}")
     for name, b in params.items():
         key = f"estimate.params.{name}"
-        if name not in _tg1d.PARAM_NAMES:
-            close = difflib.get_close_matches(name, _tg1d.PARAM_NAMES, n=1)
-            hint = f" -- did you mean `{close[0]}`?" if close else ""
-            raise _err(path, key, f"unknown parameter{hint} (known: {', '.join(_tg1d.PARAM_NAMES)})")
+        check_name(path, key, name)
         if not isinstance(b, list) or len(b) != 2:
             raise _err(path, key, "must be [lo, hi]")
         for i, x in enumerate(b):
@@ -352,9 +402,60 @@ def _estimate(path: Path, e: Dict[str, Any]) -> None:
                        f"must be \"auto\", \"none\", [\"smooth\", gamma] or [\"identity\", gamma]; got {r!r}")
 
 
-def parse(doc: Dict[str, Any], path: Union[str, Path] = "<config>") -> Config:
-    """Validate a parsed TOML document."""
+def _vessel(path: Path, place: str, v: Dict[str, Any]) -> Dict[str, Any]:
+    """A [vessel] table checked (``place`` its key in the file)."""
+    if "area0" not in v:
+        raise _err(path, f"{place}.area0", "is missing -- give the rest area (cm^2): a number or one value per node")
+    if ("beta" in v) == ("beta0" in v):
+        raise _err(path, f"{place}.beta", "give exactly one of beta = ... (the paper's eq. 6) and beta0 = ...")
+    if "nodes" in v:
+        if not isinstance(v["nodes"], list):
+            raise _err(path, f"{place}.nodes", "must be a list of node coordinates")
+    elif "length" not in v or "n_elements" not in v:
+        missing = "length" if "length" not in v else "n_elements"
+        raise _err(path, f"{place}.{missing}", "is missing -- give start, length and n_elements, or nodes = [...]")
+    for k, x in v.items():
+        if k in ("area0", "beta0", "nodes"):
+            _number_or_list(path, f"{place}.{k}", x)
+        elif k == "n_elements":
+            _number(path, f"{place}.n_elements", x, positive=True, integer=True)
+            v[k] = int(x)
+        else:
+            _number(path, f"{place}.{k}", x)
+    return v
+
+
+def _time(path: Path, tm: Dict[str, Any]) -> Dict[str, Any]:
+    for k in ("dt", "n_steps"):
+        if k not in tm:
+            raise _err(path, f"time.{k}", f"is missing -- add {k} = {'1e-5' if k == 'dt' else '990'} under [time]")
+    _number(path, "time.dt", tm["dt"], positive=True)
+    tm["n_steps"] = _number(path, "time.n_steps", tm["n_steps"], positive=True, integer=True)
+    if "memory_budget" in tm:
+        tm["memory_budget"] = _number(path, "time.memory_budget", tm["memory_budget"], positive=True, integer=True)
+    return tm
+
+
+def _output(path: Path, out: Dict[str, Any]) -> Dict[str, Any]:
+    if "dir" in out and not isinstance(out["dir"], str):
+        raise _err(path, "output.dir", "must be a string")
+    for k in ("figures", "save_simulation"):
+        if k in out and not isinstance(out[k], bool):
+            raise _err(path, f"output.{k}", "must be true or false")
+    if "simulate_every" in out:
+        out["simulate_every"] = _number(path, "output.simulate_every", out["simulate_every"], positive=True, integer=True)
+    return out
+
+
+def parse(doc: Dict[str, Any], path: Union[str, Path] = "<config>") -> Union[Config, "NetConfig"]:
+    """Validate a parsed TOML document: a single vessel ([vessel], [inlet], [outlet]) or a
+    network ([vessels.<name>], [[junctions]], [inlets.<name>], [outlets.<name>]; see
+    :mod:`tg1d.netconfig`)."""
     path = Path(path)
+    if "vessels" in doc or "junctions" in doc or "inlets" in doc or "outlets" in doc:
+        from .netconfig import parse_network
+
+        return parse_network(doc, path)
     for s in doc:
         if s not in _SECTIONS:
             close = difflib.get_close_matches(s, list(_SECTIONS), n=1)
@@ -365,36 +466,11 @@ def parse(doc: Dict[str, Any], path: Union[str, Path] = "<config>") -> Config:
             raise _err(path, s, f"section [{s}] is missing -- see tg1d/examples/spec7.toml")
     for s, table in doc.items():
         _check_keys(path, s, table)
-    v = dict(doc["vessel"])
-    if "area0" not in v:
-        raise _err(path, "vessel.area0", "is missing -- give the rest area (cm^2): a number or one value per node")
-    if ("beta" in v) == ("beta0" in v):
-        raise _err(path, "vessel.beta", "give exactly one of beta = ... (the paper's eq. 6) and beta0 = ...")
-    if "nodes" in v:
-        if not isinstance(v["nodes"], list):
-            raise _err(path, "vessel.nodes", "must be a list of node coordinates")
-    elif "length" not in v or "n_elements" not in v:
-        missing = "length" if "length" not in v else "n_elements"
-        raise _err(path, f"vessel.{missing}", "is missing -- give start, length and n_elements, or nodes = [...]")
-    for k, x in v.items():
-        if k in ("area0", "beta0", "nodes"):
-            _number_or_list(path, f"vessel.{k}", x)
-        elif k == "n_elements":
-            _number(path, "vessel.n_elements", x, positive=True, integer=True)
-            v[k] = int(x)
-        else:
-            _number(path, f"vessel.{k}", x)
+    v = _vessel(path, "vessel", dict(doc["vessel"]))
     inlet, outlet = dict(doc["inlet"]), dict(doc["outlet"])
     _series(path, "inlet", inlet)
     _series(path, "outlet", outlet)
-    tm = dict(doc["time"])
-    for k in ("dt", "n_steps"):
-        if k not in tm:
-            raise _err(path, f"time.{k}", f"is missing -- add {k} = {'1e-5' if k == 'dt' else '990'} under [time]")
-    _number(path, "time.dt", tm["dt"], positive=True)
-    tm["n_steps"] = _number(path, "time.n_steps", tm["n_steps"], positive=True, integer=True)
-    if "memory_budget" in tm:
-        tm["memory_budget"] = _number(path, "time.memory_budget", tm["memory_budget"], positive=True, integer=True)
+    tm = _time(path, dict(doc["time"]))
     obs = None
     if "observations" in doc:
         obs = dict(doc["observations"])
@@ -405,18 +481,11 @@ def parse(doc: Dict[str, Any], path: Union[str, Path] = "<config>") -> Config:
             raise _err(path, "estimate", "needs observations -- add an [observations] section with a data file")
         est = dict(doc["estimate"])
         _estimate(path, est)
-    out = dict(doc.get("output", {}))
-    if "dir" in out and not isinstance(out["dir"], str):
-        raise _err(path, "output.dir", "must be a string")
-    for k in ("figures", "save_simulation"):
-        if k in out and not isinstance(out[k], bool):
-            raise _err(path, f"output.{k}", "must be true or false")
-    if "simulate_every" in out:
-        out["simulate_every"] = _number(path, "output.simulate_every", out["simulate_every"], positive=True, integer=True)
+    out = _output(path, dict(doc.get("output", {})))
     return Config(path=path, vessel=v, inlet=inlet, outlet=outlet, time=tm, observations=obs, estimate=est, output=out)
 
 
-def load(path: Union[str, Path]) -> Config:
+def load(path: Union[str, Path]) -> Union[Config, "NetConfig"]:
     """Read and validate a TOML configuration file."""
     path = Path(path)
     if tomllib is None:  # pragma: no cover
