@@ -293,3 +293,30 @@ def test_network_estimate_calls_the_callback_and_stops_on_stop_iteration():
     assert set(seen[0][1]) == {"c2.rt", "c1.friction"} and seen[0][1]["c2.rt"].shape == ()
     with pytest.raises(tg1d.InputError, match="callback"):
         tg1d.estimate(problem, obs, params=params, callback=3)
+
+
+def test_misfit_gradient_estimate_and_batch_take_per_vessel_observation_lists():
+    """API.md: on a network the four calls take a list of tg1d.Observations, one per measured
+    vessel (area / flux / pressure, NaN = not measured); J is the sum over the sets."""
+    problem = tg1d.Problem(bifurcation("static"), dt=DT, n_steps=N_STEPS)
+    obs = obs_for(problem)
+    zs = np.linspace(0.1, 0.6, 3)
+    ts = np.linspace(0.2, 0.9, 5) * T_END
+    pres = np.full((5, 3), PEXT + 500.0)
+    pres[1, 2] = np.nan  # not measured
+    obs.append(tg1d.Observations(z=zs, t=ts, pressure=pres, weight_pressure=1e-4, vessel="c2"))
+    parts = [problem.misfit([o]).J for o in obs]
+    J = problem.misfit(obs).J
+    assert J == pytest.approx(sum(parts), rel=1e-13) and all(p > 0 for p in parts)
+    assert problem.misfit(obs[3]).J == parts[3]  # one set alone, not in a list
+    Jg, g = problem.gradient(obs, wrt=["c2.rt", "p.inlet"])
+    assert Jg == pytest.approx(J, rel=1e-15) and g["c2.rt"] != 0.0
+    params = {"c2.rt": (-0.9, 0.9)}
+    res = tg1d.estimate(problem, obs, params=params, max_iter=2)
+    assert res.history[0] == pytest.approx(J, rel=1e-15)
+    (b,) = tg1d.estimate_batch([(problem, obs, params)], max_iter=2)
+    assert b.x.tobytes() == res.x.tobytes() and b.history[0] == res.history[0]
+    with pytest.raises(tg1d.InputError, match=r"obs\[1\].*must be a tg1d.Observations"):
+        problem.misfit([obs[0], 3.0])
+    with pytest.raises(tg1d.InputError, match="empty list"):
+        problem.gradient([], wrt=["c2.rt"])
