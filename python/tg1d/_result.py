@@ -248,7 +248,7 @@ def _given(**options: Any) -> Dict[str, Any]:
 
 def estimate(
     problem: Problem,
-    obs: "_tg1d.Observations",
+    obs: Union["_tg1d.Observations", Sequence["_tg1d.Observations"]],
     params: Mapping[str, Any],
     x0: Optional[Union[Mapping[str, Any], np.ndarray]] = None,
     max_iter: int = 100,
@@ -269,13 +269,17 @@ def estimate(
     Parameters
     ----------
     problem : Problem
-        the model; its current values are the start unless ``x0`` says otherwise
-    obs : Observations
-        the measurements
+        the model, one vessel or a network; its current values are the start unless ``x0``
+        says otherwise
+    obs : Observations, or a list of them on a network
+        the measurements; on a network each set names its vessel (``vessel=``) and ``J`` is the
+        sum over the sets
     params : dict name -> (lo, hi)
         the parameters to estimate and their bounds; ``lo``/``hi`` are floats or, for the fields
         ``"area0"`` / ``"beta0"``, arrays of shape ``(N+1,)``; ``None`` for no bound. Required:
-        e.g. ``{"beta": (1e4, 2e6)}``.
+        e.g. ``{"beta": (1e4, 2e6)}``; on a network ``"<vessel>.<name>"``, e.g.
+        ``{"iliac_L.r2": (1e3, 1e5)}``. A network estimation is the local search from the start
+        (no global scan, no field regularization).
     x0 : dict name -> start, or a flat array
         missing names start at the problem's values
     max_iter : int
@@ -371,11 +375,18 @@ def estimate_batch(
     """Run many independent estimations in parallel on all cores (the GIL released).
 
     ``items`` is a sequence of ``(problem, obs, params)`` or ``(problem, obs, params, x0)``
-    tuples (``params`` as in :func:`estimate`); ``threads=None`` uses all cores, ``1`` runs
-    serially (at most 256). The results are bitwise those of serial runs, in order. With
-    ``return_errors=True`` an item that fails gives its exception object in the list instead of
-    raising. The options are those of :func:`estimate`, parsed by the same rules
-    (``memory_budget`` not given: each item's problem's).
+    tuples (``obs``, ``params`` and ``x0`` as in :func:`estimate`); single-vessel and network
+    problems may be mixed (on a network ``obs`` is a list of per-vessel Observations and the
+    names are ``"<vessel>.<name>"``). ``threads=None`` uses all cores, ``1`` runs serially (at
+    most 256). The results are in order, bitwise those of :func:`estimate` called item by item,
+    whatever ``threads``. A failure raises its own class (e.g. :class:`CflError` with its
+    ``vessel``, ``step``, ``node``), its message prefixed by ``items[k]``; with
+    ``return_errors=True`` an item that fails gives its exception object in the list instead.
+    The options are those of :func:`estimate`, parsed by the same rules (``memory_budget`` not
+    given: each item's problem's).
+
+    >>> fits = tg1d.estimate_batch([(net_problem, [obs_aorta, obs_iliac], {"iliac_L.r2": (1e3, 1e5)}),
+    ...                             (vessel_problem, obs, {"beta": (1e4, 2e6)})])   # doctest: +SKIP
     """
     _reject_unknown(unknown, "estimate_batch", ("max_iter",) + OPTIONS)
     packed = []

@@ -369,17 +369,24 @@ def _from_json(kind: str, state: str) -> Any: ...
 # regularization, memory_budget; one parser for both functions: an option not given takes its
 # default, None means the default (global_search: no scan; regularization: none; memory_budget:
 # the core's default budget, while not giving it means the problem's)
+# `obs`: one Observations, or on a network a sequence of them (each naming its vessel);
+# `params` names: single-vessel names, or "<vessel>.<name>" on a network
 def estimate(
     problem: Problem,
-    obs: Observations,
+    obs: Union[Observations, Sequence[Observations]],
     params: Dict[str, Tuple[Any, Any]],
     x0: Optional[Union[Dict[str, Any], _ArrayLike]] = None,
     max_iter: Optional[int] = None,
     callback: Optional[Callable[[Dict[str, Any]], Any]] = None,
     **options: Any,
 ) -> Dict[str, Any]: ...
+
+# items: (problem, obs, params, x0) tuples, single-vessel and network problems mixed; the
+# results bitwise those of `estimate` item by item, whatever `threads`
 def estimate_batch(
-    items: List[Tuple[Problem, Observations, Dict[str, Tuple[Any, Any]], Any]],
+    items: List[
+        Tuple[Problem, Union[Observations, Sequence[Observations]], Dict[str, Tuple[Any, Any]], Any]
+    ],
     threads: Optional[int] = None,
     return_errors: Optional[bool] = None,
     **options: Any,
