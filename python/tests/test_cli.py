@@ -359,3 +359,20 @@ def test_run_the_shipped_network_example(tmp_path, capsys):
     # the openBF-only options are refused for a TOML network
     assert cli.main(["run", str(cfg), "--out", str(tmp_path), "--dt", "1e-4"]) == 1
     assert "--dt" in capsys.readouterr().err
+
+
+def test_single_vessel_config_takes_a_reflection_outlet_and_pressure_data(tmp_path):
+    text = BASE.replace('[outlet]\ntype = "nonreflecting"', '[outlet]\ntype = "reflection"\nrt = -0.4')
+    (tmp_path / "obs.csv").write_text("t,z,area,flux,pressure\n0.0005,1.0,,,120.0\n0.0008,1.0,,0.3,\n")
+    text += '\n[observations]\nfile = "obs.csv"\nweight_pressure = 0.5\n'
+    c = config.load(write(tmp_path, text))
+    p = c.build_problem()
+    assert isinstance(p.outlet, tg1d.Reflection) and p.outlet.rt == -0.4
+    o = c.build_observations()
+    assert o.pressure.shape == (2, 1) and o.pressure[0, 0] == 120.0 and np.isnan(o.pressure[1, 0])
+    assert o.flux[1, 0] == 0.3 and np.isnan(o.flux[0, 0])
+    assert p.misfit(o).J > 0
+    with pytest.raises(config.ConfigError, match=r"`outlet.rt`.*\[-1, 1\]"):
+        config.load(write(tmp_path, text.replace("rt = -0.4", "rt = 2")))
+    with pytest.raises(config.ConfigError, match=r"`inlet.rt`.*unknown key"):
+        config.load(write(tmp_path, BASE.replace('values = [0.0, 1.0]', 'values = [0.0, 1.0]\nrt = 0.1')))

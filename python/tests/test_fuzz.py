@@ -121,3 +121,53 @@ def test_observations_constructor_never_fails_badly(z, t, area, flux, wa, wq):
     except tg1d.Tg1dError:
         return
     assert o.area.shape == o.flux.shape
+
+
+NET_EXAMPLE = Path(tg1d.__file__).parent / "examples" / "bifurcation.toml"
+
+
+def _tables(doc, prefix=()):
+    """Every (path, table) of a parsed TOML document, arrays of tables included."""
+    out = []
+    for k, v in doc.items():
+        if isinstance(v, dict):
+            out.append((prefix + (k,), v))
+            out += _tables(v, prefix + (k,))
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            for i, x in enumerate(v):
+                out.append((prefix + (k, i), x))
+                out += _tables(x, prefix + (k, i))
+    return out
+
+
+@settings(max_examples=N, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.data())
+def test_network_config_reader_never_fails_badly(tmp_path_factory, data):
+    """The network form (tg1d.netconfig): keys deleted, replaced or added at every depth give a
+    problem or a clear error (a Tg1dError, i.e. a ValueError), never another exception."""
+    import tomllib
+
+    d = tmp_path_factory.mktemp("netcfg")
+    for f in NET_EXAMPLE.parent.glob("bifurcation_obs_*.csv"):
+        shutil.copy(f, d / f.name)
+    shutil.copytree(NET_EXAMPLE.parent / "boileau_bifurcation", d / "boileau_bifurcation")
+    doc = tomllib.loads(NET_EXAMPLE.read_text())
+    for _ in range(data.draw(st.integers(1, 4))):
+        tables = _tables(doc)
+        _, table = data.draw(st.sampled_from(tables))
+        action = data.draw(st.sampled_from(["delete", "replace", "add"]))
+        if table and action != "add":
+            key = data.draw(st.sampled_from(sorted(table)))
+            if action == "delete":
+                del table[key]
+            else:
+                table[key] = data.draw(st.one_of(values, st.lists(st.text(max_size=8), max_size=3)))
+        else:
+            table[data.draw(st.text(min_size=1, max_size=6))] = data.draw(values)
+    try:
+        cfg = config.parse(doc, d / "fuzz.toml")
+        cfg.build_problem()
+        cfg.build_observations()
+        cfg.estimate_kwargs()
+    except tg1d.Tg1dError:
+        pass

@@ -148,6 +148,8 @@ def _name_list(path: Path, key: str, v: Any, vessels: Dict[str, Any]) -> List[st
 
 
 def _known_vessel(path: Path, key: str, name: Any, vessels: Dict[str, Any]) -> None:
+    if not isinstance(name, str):
+        raise _err(path, key, f"must be a vessel name (a string); got {name!r}")
     if name not in vessels:
         close = difflib.get_close_matches(str(name), list(vessels), n=1)
         hint = f" -- did you mean '{close[0]}'?" if close else ""
