@@ -1,4 +1,5 @@
-"""The command line: ``tg1d demo [--json] [--out DIR]`` and ``tg1d run CONFIG.toml``.
+"""The command line: ``tg1d demo [--bifurcation] [--json] [--out DIR]``, ``tg1d run CONFIG.toml``
+(one vessel or a network) and ``tg1d run MODEL.yaml`` (an openBF network).
 
 Results go to stdout (a table, or one JSON object with ``--json``); progress goes to stderr.
 """
@@ -325,27 +326,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         assert obs is not None  # the config reader requires [observations] for [estimate]
         names = list(kw["params"])
         _say(f"estimating {', '.join(names)} ...")
-
-        def progress(r):
-            _say(f"  iteration {r.nit}: J = {r.fun:.6e}, " + ", ".join(
-                f"{k} = {np.array2string(np.asarray(v), precision=6, threshold=4)}" for k, v in r.params.items()))
-
-        res = estimate(problem, obs, callback=progress, **kw)
+        res = estimate(problem, obs, callback=_progress, **kw)
         fitted = res.problem
-        paths = res.save(out / "result")
-        summary["outputs"] += [str(p) for p in paths]
-        summary["estimate"] = {
-            "params": _jsonable(res.params),
-            "J": res.J,
-            "J_rel": res.J_rel,
-            "explained": res.explained,
-            "nit": res.nit,
-            "nfev": res.nfev,
-            "njev": res.njev,
-            "success": res.success,
-            "status": res.status,
-            "message": res.message,
-        }
+        summary["outputs"] += [str(p) for p in res.save(out / "result")]
+        summary["estimate"] = _estimate_summary(res)
     every = int(cfg.output.get("simulate_every", 10))
     sim = fitted.simulate(every=every)
     if cfg.output.get("save_simulation", True):
@@ -360,23 +344,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             summary["outputs"] += [str(p) for p in plots.fit_figures(obs, sim, out, start_sim=start_sim)]
         else:
             _say("matplotlib is not installed: figures skipped (pip install 'tg1d[plot]')")
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
-    summary["outputs"].append(str(out / "summary.json"))
-    if args.json:
-        print(json.dumps(_jsonable(summary)))
-    else:
-        if "estimate" in summary:
-            e = summary["estimate"]
-            print(f"estimate: {e['message']} (success {e['success']}, {e['nit']} iterations, {e['nfev']} evaluations)")
-            for k, v in e["params"].items():
-                print(f"  {k} = {v}")
-            print(f"  J_rel = {e['J_rel']:.3e}, 1 - sqrt(J_rel) = {e['explained']:.6f}")
-        elif "start" in summary:
-            print(f"misfit: J = {summary['start']['J']:.6e}, J_rel = {summary['start']['J_rel']:.3e}")
-        for p in summary["outputs"]:
-            print(f"wrote {p}")
-    _say(f"done in {time.perf_counter() - t0:.1f} s")
-    return 0
+    return _finish(args, out, summary, t0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -395,7 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--no-figures", action="store_true", help="skip the figures")
     d.set_defaults(func=cmd_demo)
     r = sub.add_parser("run", help="simulate / estimate as a TOML configuration says, or simulate an openBF model")
-    r.add_argument("config", help="the TOML file (see tg1d/examples/spec7.toml), or an openBF model (.yaml / .yml)")
+    r.add_argument("config", help="the TOML file (one vessel: tg1d/examples/spec7.toml; a network: "
+                                  "tg1d/examples/bifurcation.toml), or an openBF model (.yaml / .yml)")
     r.add_argument("--dt", type=float, default=None, help="openBF models: time step (default: stable, from the CFL limit)")
     r.add_argument("--cycles", type=int, default=None, help="openBF models: cardiac cycles (default: the file's)")
     r.add_argument("--every", type=int, default=None, help="openBF models: keep every k-th step (default: about 2000 kept)")

@@ -8,7 +8,7 @@ use crate::errors::{input_err, Result};
 use crate::estimate::{core_callback, params_dict, trace_dict};
 use crate::gil::detached;
 use crate::network::{net_obs_of, param_of};
-use crate::problem::{PyProblem, ProblemKind};
+use crate::problem::{ProblemKind, PyProblem};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use tg1d_core::network::NetProblem;

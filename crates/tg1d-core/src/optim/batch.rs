@@ -53,6 +53,7 @@ impl NetBatchItem {
 
 /// One item of a mixed batch.
 #[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum Job {
     /// a single-vessel estimation
     Single(BatchItem),
