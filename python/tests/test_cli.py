@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -174,7 +175,9 @@ def test_demo_bifurcation_json(tmp_path):
     """``tg1d demo --bifurcation``: Boileau 2015 test 4 to its periodic state, against 3-D, with
     the numbers of docs/junction-gap.md (its *base* run) and the benchmark's FV scores beside."""
     out = tmp_path / "bif"
+    t0 = time.perf_counter()
     r = run_cli("demo", "--bifurcation", "--json", "--out", str(out))
+    seconds = time.perf_counter() - t0
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert doc["case"] == "boileau2015_aortic_bifurcation" and doc["converged"] and doc["last_change"] < 1e-6
@@ -187,7 +190,7 @@ def test_demo_bifurcation_json(tmp_path):
         assert e["tg1d"]["Q_rms"] == pytest.approx(q, abs=1.5e-3), site
         assert (e["fv"]["P_rms"], e["fv"]["Q_rms"]) == fv[site]
         assert e["tg1d"]["P_max"] > e["tg1d"]["P_rms"] and e["tg1d"]["Q_max"] > e["tg1d"]["Q_rms"]
-    assert doc["seconds"] < 30
+    assert seconds < 40  # the whole command, figure included (about 5 s; the run itself 0.6 s)
     assert (out / "bifurcation.png").stat().st_size > 1000
     assert json.loads((out / "bifurcation.json").read_text())["sites"] == doc["sites"]
     cyc = np.load(out / "bifurcation_cycle.npz")
@@ -213,6 +216,17 @@ def test_the_bifurcation_data_ship_with_the_package():
     assert set(d["ref"]) == set(bifurcation.SITES)
     size = sum(f.stat().st_size for f in bifurcation.DATA.iterdir())
     assert size < 100_000
+
+
+def test_the_bifurcation_run_is_deterministic():
+    from tg1d import bifurcation
+
+    a, b = bifurcation.run(), bifurcation.run()
+    assert a["errors"] == b["errors"] and a["changes"] == b["changes"] and a["cycles"] == b["cycles"] == 11
+    for s in bifurcation.SITES:
+        assert a["model"][s][1].tobytes() == b["model"][s][1].tobytes()
+    with pytest.raises(tg1d.InputError, match="`dt`.*does not divide 1 ms"):
+        bifurcation.run(dt=3e-4)
 
 
 # -- network configurations (tg1d.netconfig) ----------------------------------------------------

@@ -119,7 +119,7 @@ def cmd_demo_bifurcation(args: argparse.Namespace) -> int:
         "sites": {s: {"tg1d": res["errors"][s], "fv": res["fv"][s]} for s in res["errors"]},
         "cycles": res["cycles"], "converged": res["converged"], "last_change": res["changes"][-1],
         "extrapolations": res["extrapolations"], "h": res["h"], "dt": res["dt"],
-        "n_elements": res["n_elements"], "seconds": res["seconds"],
+        "n_elements": res["n_elements"],
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
