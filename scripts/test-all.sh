@@ -23,6 +23,9 @@ fi
 # a regular (non-editable) install: the tests import the installed wheel, not the source tree
 "$venv/bin/python" -m pip install --quiet "$root[test]"
 
+echo "== Python: the stubs against the built module (mypy stubtest)"
+(cd "$root/python/tests" && "$venv/bin/python" -m mypy.stubtest tg1d._tg1d)
+
 echo "== Python: pytest"
 cd "$root/python/tests"
 "$venv/bin/python" -m pytest -q -p no:cacheprovider "$root/python/tests"

@@ -1,7 +1,19 @@
 # Hand-written stubs of the extension module tg1d._tg1d (the Rust binding of tg1d-core).
-# Checked with: python -m mypy.stubtest tg1d._tg1d
+# Checked with: python -m mypy.stubtest tg1d._tg1d (scripts/test-all.sh runs it)
 
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union, final
+from typing import (
+    Any,
+    Callable,
+    Dict,
+    List,
+    Literal,
+    Optional,
+    Sequence,
+    Tuple,
+    Union,
+    final,
+    overload,
+)
 
 import numpy as np
 import numpy.typing as npt
@@ -23,14 +35,19 @@ __all__ = [
     "EstimationError",
     "Flux",
     "InputError",
+    "Junction",
+    "JunctionError",
     "Misfit",
     "NegativeAreaError",
+    "Network",
+    "NetworkSimulation",
     "NonFiniteError",
     "NonReflecting",
     "Observations",
     "PARAM_NAMES",
     "Pressure",
     "Problem",
+    "Reflection",
     "SAMPLINGS",
     "Simulation",
     "SupercriticalError",
@@ -42,7 +59,10 @@ __all__ = [
     "__version__",
     "_from_json",
     "estimate",
+    "estimate_batch",
+    "load_openbf",
     "reference_truth",
+    "release_snapshot_buffer",
     "study",
     "study_row",
 ]
@@ -312,9 +332,10 @@ class NetworkSimulation:
     def steps(self) -> Any: ...
     @property
     def names(self) -> List[str]: ...
-    def __getitem__(self, name: str) -> Simulation: ...
+    def __getitem__(self, name: str, /) -> Simulation: ...
     def __len__(self) -> int: ...
 
+@final
 class Problem:
     def __new__(
         cls,
@@ -328,12 +349,28 @@ class Problem:
     ) -> Problem: ...
     def simulate(self, every: Optional[int] = None) -> Any: ...
     def misfit(self, obs: Union[Observations, Sequence[Observations]]) -> Misfit: ...
+    @overload
     def gradient(
         self,
         obs: Union[Observations, Sequence[Observations]],
         wrt: Optional[Union[str, Sequence[str]]] = None,
-        return_stats: Optional[bool] = None,
-    ) -> Tuple[Any, ...]: ...
+        return_stats: Optional[Literal[False]] = None,
+    ) -> Tuple[float, Dict[str, _F64]]: ...
+    @overload
+    def gradient(
+        self,
+        obs: Union[Observations, Sequence[Observations]],
+        wrt: Optional[Union[str, Sequence[str]]],
+        return_stats: Literal[True],
+    ) -> Tuple[float, Dict[str, _F64], Dict[str, Any]]: ...
+    @overload
+    def gradient(
+        self,
+        obs: Union[Observations, Sequence[Observations]],
+        wrt: Optional[Union[str, Sequence[str]]] = None,
+        *,
+        return_stats: Literal[True],
+    ) -> Tuple[float, Dict[str, _F64], Dict[str, Any]]: ...
     @property
     def network(self) -> Optional[Network]: ...
     def get_param(self, name: str) -> _F64: ...

@@ -21,7 +21,7 @@ pub(crate) fn series_from(
 }
 
 macro_rules! series_condition {
-    ($rs:ident, $pyname:literal, $val:ident, $doc:literal) => {
+    ($rs:ident, $pyname:literal, $val:ident, $sig:literal, $doc:literal) => {
         #[doc = $doc]
         #[pyclass(module = "tg1d._tg1d", name = $pyname, frozen)]
         #[derive(Clone)]
@@ -33,7 +33,7 @@ macro_rules! series_condition {
         #[pymethods]
         impl $rs {
             #[new]
-            #[pyo3(signature = (t, $val, periodic=None), text_signature = "(t, values, periodic=False)")]
+            #[pyo3(signature = (t, $val, periodic=None), text_signature = $sig)]
             fn new(
                 t: &Bound<'_, PyAny>,
                 $val: &Bound<'_, PyAny>,
@@ -107,15 +107,23 @@ series_condition!(
     PyFlux,
     "Flux",
     q,
+    "(t, q, periodic=None)",
     "Prescribed flux `q(t)` (samples, linear interpolation in time)."
 );
 series_condition!(
     PyPressure,
     "Pressure",
     p,
+    "(t, p, periodic=None)",
     "Prescribed pressure `p(t)` (dyn/cm^2)."
 );
-series_condition!(PyArea, "Area", a, "Prescribed area `a(t)` (cm^2).");
+series_condition!(
+    PyArea,
+    "Area",
+    a,
+    "(t, a, periodic=None)",
+    "Prescribed area `a(t)` (cm^2)."
+);
 
 /// Non-reflecting condition: the incoming characteristic is frozen at its initial value.
 #[pyclass(module = "tg1d._tg1d", name = "NonReflecting", frozen)]
