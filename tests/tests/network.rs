@@ -1310,3 +1310,166 @@ fn a_network_batch_is_bitwise_the_estimations_one_by_one_whatever_the_threads() 
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// ADAN56 (77 segments, 46 junctions, 31 Windkessels; openBF's mesh), over a short horizon
+
+/// ADAN56 from openBF's file, its first `n_steps` steps.
+fn adan56(n_steps: usize) -> NetProblem {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/openbf/adan56.yaml");
+    let p = tg1d_core::openbf::load(&path, None, Some(1)).unwrap();
+    NetProblem::new(p.network, p.dt, n_steps, None).unwrap()
+}
+
+/// Flux at the midpoint of ten segments (every 10th step), pressure at two.
+fn adan56_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
+    let t_end = p.dt * p.n_steps as f64;
+    let ts: Vec<f64> = (1..=p.n_steps / 10)
+        .map(|k| (10 * k) as f64 * p.dt)
+        .collect();
+    let mut rng = Rng::new(56);
+    (0..10)
+        .map(|k| {
+            let v = k * 7 % p.network.len();
+            let z = p.network.vessel(v).mesh.z();
+            let zs = vec![0.5 * (z[0] + z[z.len() - 1])];
+            let m = ts.len();
+            let flux: Vec<f64> = (0..m).map(|_| 2.0 * rng.sym()).collect();
+            let o = Observations::new(
+                zs,
+                ts.clone(),
+                vec![f64::NAN; m],
+                flux,
+                vec![1.0],
+                vec![1.0],
+            )
+            .unwrap();
+            let o = if k < 2 {
+                let pres: Vec<f64> = (0..m).map(|_| 1.0e5 * (1.0 + 0.1 * rng.sym())).collect();
+                o.with_pressure(pres, vec![1e-6]).unwrap()
+            } else {
+                o
+            };
+            assert!(t_end > 0.0);
+            (v, o)
+        })
+        .collect()
+}
+
+/// A direction in every segment's stiffness field and every outlet's R1, C, R2 (zero elsewhere).
+fn stiffness_and_windkessel_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
+    let mut rng = Rng::new(seed);
+    let mut d = InputVector::zeros_for_network(&p.network);
+    for (v, dv) in d.iter_mut().enumerate() {
+        let ves = p.network.vessel(v);
+        dv.beta0 = ves.beta0.iter().map(|b| 1e-2 * b * rng.sym()).collect();
+        if let Some(Condition::Windkessel(w)) =
+            p.network.condition(v, tg1d_core::forward::Side::Outlet)
+        {
+            dv.windkessel = vec![
+                1e-2 * w.r1 * rng.sym(),
+                1e-2 * w.c * rng.sym(),
+                1e-2 * w.r2 * rng.sym(),
+            ];
+        }
+    }
+    d
+}
+
+/// ADAN56's 46 junctions conserve mass to round-off at every kept step of the first 1500 steps
+/// (72 ms: the pulse has crossed the arch's and the thoracic aorta's junctions); openBF reports
+/// up to about 1 % imbalance at its ADAN56 junctions. Round-off here is that of the
+/// compatibility lines `Q = w + mu A`, whose terms are of the order of `A c` (c the wave speed)
+/// and cancel to the flux: the imbalance is measured against `max_m A0_m c0_m` of the junction,
+/// and, where the pulse has fully arrived (`max |Q| >= 1 cm^3/s`), also against `max |Q|`.
+#[test]
+fn adan56_junctions_conserve_mass_to_round_off() {
+    let p = adan56(1500);
+    let tr = simulate_network(&p, 10).unwrap();
+    let net = &p.network;
+    let (mut worst_ac, mut worst_q): (f64, f64) = (0.0, 0.0);
+    let mut crossed = 0;
+    for j in 0..net.junctions().len() {
+        let (mut sums, mut scale, mut ac) = (Vec::new(), 0.0f64, 0.0f64);
+        for &(v, side) in net.junction_ends(j) {
+            let ves = net.vessel(v);
+            let b = match side {
+                tg1d_core::forward::Side::Outlet => ves.a0.len() - 1,
+                tg1d_core::forward::Side::Inlet => 0,
+            };
+            let c0 = (ves.beta0[b] * ves.beta1 / ves.rho).sqrt();
+            ac = ac.max(ves.a0[b] * c0);
+        }
+        for k in 0..tr.t.len() {
+            let mut sum = 0.0;
+            for &(v, side) in net.junction_ends(j) {
+                let n = tr.n_nodes[v];
+                let (i, s) = match side {
+                    tg1d_core::forward::Side::Outlet => (n - 1, 1.0),
+                    tg1d_core::forward::Side::Inlet => (0, -1.0),
+                };
+                let q = tr.flux[v][k * n + i];
+                sum += s * q;
+                scale = scale.max(q.abs());
+            }
+            sums.push(sum);
+        }
+        let imb = sums.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        worst_ac = worst_ac.max(imb / ac);
+        if scale >= 1.0 {
+            crossed += 1;
+            worst_q = worst_q.max(imb / scale);
+        }
+    }
+    println!(
+        "ADAN56: worst |sum s Q| / max A0 c0 = {worst_ac:.1e}; over the {crossed} junctions the pulse \
+         has reached, / max |Q| = {worst_q:.1e}"
+    );
+    assert!(crossed >= 5, "the pulse reached {crossed} junctions only");
+    assert!(
+        worst_ac <= 2e-15,
+        "junction mass imbalance {worst_ac:e} of A0 c0"
+    );
+    assert!(
+        worst_q <= 5e-13,
+        "junction mass imbalance {worst_q:e} of max |Q|"
+    );
+}
+
+/// The gradient of a misfit on ADAN56 (flux at ten segments, pressure at two) with respect to
+/// every segment's stiffness field and every outlet's R1, C, R2, checkpointed inside 16 MiB (a
+/// tenth of the history): the dot-product test against the tangent (every input, not only those)
+/// and central differences in two directions.
+#[test]
+fn adan56_gradient_passes_the_dot_product_test_and_central_differences() {
+    let p = adan56(300);
+    let obs = adan56_obs(&p);
+    let o = refs(&obs);
+    let (m, g, stats) = gradient_network(&p, &o, Some(16 << 20)).unwrap();
+    println!("ADAN56 gradient, 300 steps: {stats:?}");
+    let (_, g_full, _) = gradient_network(&p, &o, None).unwrap();
+    for v in 0..g.len() {
+        assert_eq!(
+            grad_bits(&g[v]),
+            grad_bits(&g_full[v]),
+            "checkpointed = full history, vessel {v}"
+        );
+    }
+    let d_all = direction(&p, 3);
+    let tl = tangent_network(&p, &o, &d_all).unwrap().dj;
+    let ad = dot(&g, &d_all);
+    let rel = (tl - ad).abs() / tl.abs().max(ad.abs());
+    println!("ADAN56 dot product: tangent {tl:+.12e} adjoint {ad:+.12e} rel {rel:.1e}");
+    assert!(rel <= 1e-12, "{tl} vs {ad} ({rel:e})");
+    for seed in [7u64, 8] {
+        let d = stiffness_and_windkessel_direction(&p, seed);
+        let eps = 1e-3;
+        let jp = misfit_network(&perturbed(&p, &d, eps), &o).unwrap().j;
+        let jm = misfit_network(&perturbed(&p, &d, -eps), &o).unwrap().j;
+        let fd = (jp - jm) / (2.0 * eps);
+        let ad = dot(&g, &d);
+        let rel = (fd - ad).abs() / ad.abs();
+        println!("ADAN56 central difference {seed}: {fd:+.10e} adjoint {ad:+.10e} rel {rel:.1e} (J {:.6e})", m.j);
+        assert!(rel <= 1e-6, "{fd} vs {ad} ({rel:e})");
+    }
+}
