@@ -60,6 +60,7 @@ __all__ = [
     "_from_json",
     "estimate",
     "estimate_batch",
+    "identifiability",
     "load_openbf",
     "reference_truth",
     "release_snapshot_buffer",
@@ -464,6 +465,13 @@ class Truth:
 def reference_truth(beta1: Optional[float] = None, refine: Optional[int] = None) -> Truth: ...
 def release_snapshot_buffer() -> None: ...
 def load_openbf(path: Any, dt: Optional[float] = None, n_cycles: Optional[int] = None) -> Problem: ...
+def identifiability(
+    problem: Problem,
+    obs: Union[Observations, Sequence[Observations]],
+    params: Union[str, Sequence[str]],
+    *,
+    noise: Dict[str, float],
+) -> Dict[str, Any]: ...
 def study_row(
     truth: Truth,
     sections: int,

@@ -847,7 +847,7 @@ proptest! {
 // network parameters: "<vessel>.<name>" and shared factors
 
 use tg1d_core::optim::batch::NetBatchItem;
-use tg1d_core::params::{NetParam, NetParamSet};
+use tg1d_core::params::{NetParam, NetParamSet, Param};
 
 fn param_set(p: &NetProblem) -> NetParamSet {
     let net = &p.network;
@@ -1472,4 +1472,146 @@ fn adan56_gradient_passes_the_dot_product_test_and_central_differences() {
         println!("ADAN56 central difference {seed}: {fd:+.10e} adjoint {ad:+.10e} rel {rel:.1e} (J {:.6e})", m.j);
         assert!(rel <= 1e-6, "{fd} vs {ad} ({rel:e})");
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// identifiability on networks
+
+use tg1d_core::identify::{identifiability, identifiability_network, Noise};
+
+const NOISE: Noise = Noise {
+    area: 0.01,
+    flux: 0.1,
+    pressure: 50.0,
+};
+
+/// The network analysis of a one-vessel network is the single-vessel analysis, bitwise.
+#[test]
+fn identifiability_of_a_one_vessel_network_is_the_single_vessel_one() {
+    let wk = Condition::Windkessel(Windkessel::new(1500.0, 3e-5, 2.0e4, PEXT).unwrap());
+    let sp = single_problem(wk);
+    let o = obs_on(0.0, 1.5, DT * 300.0, 4, true);
+    let params = [Param::Beta0, Param::R1, Param::C];
+    let id = identifiability(&sp, &o, &params, &NOISE).unwrap();
+    let np = NetProblem::from_problem(&sp).unwrap();
+    let nparams: Vec<NetParam> = params
+        .iter()
+        .map(|q| NetParam::Vessel {
+            vessel: 0,
+            param: *q,
+        })
+        .collect();
+    let (idn, sites) = identifiability_network(&np, &[(0, &o)], &nparams, &NOISE).unwrap();
+    assert_eq!(bits(&id.gauss_newton), bits(&idn.gauss_newton));
+    assert_eq!(bits(&id.covariance), bits(&idn.covariance));
+    assert_eq!(bits(&id.std_errors), bits(&idn.std_errors));
+    assert_eq!(idn.names, ["vessel.beta0", "vessel.r1", "vessel.c"]);
+    // five sections, each with area, flux and pressure data
+    assert_eq!(sites.len(), 15);
+    assert!(sites.iter().all(|s| s.values.len() == idn.theta.len()));
+}
+
+/// The Gauss–Newton matrix of a bifurcation (a field, a shared factor, Windkessel and reflection
+/// values) against the one built from central differences of the model values.
+#[test]
+fn network_gauss_newton_matrix_matches_central_differences_of_the_model_values() {
+    let p = network(Topo::Bif, JunctionPressure::Static, 0.5, 400, false);
+    let t_end = DT * 400.0;
+    let obs: Vec<(usize, Observations)> = (0..3)
+        .map(|v| {
+            let z = p.network.vessel(v).mesh.z();
+            (v, obs_on(z[0], z[z.len() - 1], t_end, 30 + v as u64, false))
+        })
+        .collect();
+    let o = refs(&obs);
+    let net = &p.network;
+    let params = vec![
+        NetParam::factor(net, "children stiffness", &["c1.beta0", "c2.beta0"]).unwrap(),
+        NetParam::parse(net, "c1.r1").unwrap(),
+        NetParam::parse(net, "c1.c").unwrap(),
+        NetParam::parse(net, "c2.rt").unwrap(),
+    ];
+    let (id, sites) = identifiability_network(&p, &o, &params, &NOISE).unwrap();
+    let set = NetParamSet::new(&p, &params).unwrap();
+    let theta = set.get(&p).unwrap();
+    let zeros = InputVector::zeros_for_network(net);
+    let values = |th: &[f64]| -> Vec<f64> {
+        let t = tangent_network(&set.apply(&p, th).unwrap(), &o, &zeros).unwrap();
+        t.area.iter().chain(&t.flux).cloned().collect()
+    };
+    let mut w = Vec::new();
+    for q in [0, 1] {
+        for (_, ob) in &obs {
+            let (d, wt) = if q == 0 {
+                (&ob.area, &ob.weight_area)
+            } else {
+                (&ob.flux, &ob.weight_flux)
+            };
+            w.extend(
+                d.iter()
+                    .zip(wt)
+                    .map(|(d, w)| if d.is_finite() { *w } else { 0.0 }),
+            );
+        }
+    }
+    let cols: Vec<Vec<f64>> = (0..theta.len())
+        .map(|j| {
+            let eps = 1e-4 * if theta[j] != 0.0 { theta[j].abs() } else { 1.0 };
+            let (mut tp, mut tm) = (theta.clone(), theta.clone());
+            tp[j] += eps;
+            tm[j] -= eps;
+            let (vp, vm) = (values(&tp), values(&tm));
+            vp.iter()
+                .zip(&vm)
+                .map(|(a, b)| (a - b) / (2.0 * eps))
+                .collect()
+        })
+        .collect();
+    let n = theta.len();
+    for a in 0..n {
+        for b in 0..n {
+            let h: f64 = (0..w.len())
+                .map(|k| w[k] * w[k] * cols[a][k] * cols[b][k])
+                .sum();
+            let g = id.gauss_newton[a * n + b];
+            let scale = (id.gauss_newton[a * n + a] * id.gauss_newton[b * n + b]).sqrt();
+            assert!(
+                (h - g).abs() <= 1e-6 * scale,
+                "H[{a},{b}]: differences {h:e}, tangent {g:e}"
+            );
+        }
+    }
+    assert!(id.std_errors.iter().all(|s| s.is_finite() && *s > 0.0));
+    assert_eq!(sites.len(), 30);
+    println!(
+        "bifurcation: std errors {:?}, condition {:.3e}",
+        id.std_errors, id.condition
+    );
+}
+
+/// Before the pulse reaches the junction nothing downstream can be determined: the analysis
+/// reports those parameters' directions as null (infinite standard errors), the others finite.
+#[test]
+fn parameters_the_data_cannot_see_have_null_directions_and_infinite_standard_errors() {
+    let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 60, false);
+    let z = p.network.vessel(0).mesh.z();
+    let obs = [(
+        0usize,
+        obs_on(z[0], 0.3 * z[z.len() - 1], DT * 60.0, 8, false),
+    )];
+    let o = refs(&obs);
+    let net = &p.network;
+    let params = vec![
+        NetParam::parse(net, "p.friction").unwrap(),
+        NetParam::parse(net, "c1.r1").unwrap(),
+        NetParam::parse(net, "c1.c").unwrap(),
+    ];
+    let (id, _) = identifiability_network(&p, &o, &params, &NOISE).unwrap();
+    println!(
+        "null directions {}, std errors {:?}",
+        id.null_directions, id.std_errors
+    );
+    assert_eq!(id.null_directions, 2);
+    assert!(id.std_errors[0].is_finite());
+    assert!(id.std_errors[1].is_infinite() && id.std_errors[2].is_infinite());
 }

@@ -3,11 +3,12 @@
 //! the tangent-linear model), its eigenvalues, standard errors and correlations under a noise
 //! model, and sensitivity maps `dJ/dA0(z)`, `dJ/dbeta0(z)` from one adjoint sweep.
 
-use crate::adjoint::{gradient, tangent};
+use crate::adjoint::{gradient, tangent, tangent_network, TangentRun};
 use crate::error::{Result, Tg1dError};
 use crate::model::Problem;
+use crate::network::NetProblem;
 use crate::observe::Observations;
-use crate::params::{Param, ParamSet};
+use crate::params::{NetParam, NetParamSet, Param, ParamSet};
 use nalgebra::{DMatrix, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
@@ -66,14 +67,87 @@ pub fn identifiability(
 ) -> Result<Identifiability> {
     let set = ParamSet::new(problem, params)?;
     let p = set.len();
-    if p > 2000 {
+    check_size(p)?;
+    let (wv, sv) = rows_of(&[obs], noise);
+    let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
+    for j in 0..p {
+        let d = set.pushforward(problem, j)?;
+        cols.push(column(&tangent(problem, obs, &d)?));
+    }
+    analyze(
+        &cols,
+        &wv,
+        &sv,
+        set.get(problem)?,
+        set.params.iter().map(|x| x.name().to_string()).collect(),
+        set.sizes.clone(),
+    )
+}
+
+/// [`identifiability`] of a network: `params` by their network names (`"<vessel>.<name>"` or
+/// shared factors), observation sets bound to vessels. Also returns each observed site's
+/// sensitivities (see [`SiteSensitivity`]). One tangent-linear run per parameter component.
+pub fn identifiability_network(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    params: &[NetParam],
+    noise: &Noise,
+) -> Result<(Identifiability, Vec<SiteSensitivity>)> {
+    let set = NetParamSet::new(problem, params)?;
+    let p = set.len();
+    check_size(p)?;
+    let sets: Vec<&Observations> = obs.iter().map(|(_, o)| *o).collect();
+    let (wv, sv) = rows_of(&sets, noise);
+    let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
+    for j in 0..p {
+        let d = set.pushforward(problem, j)?;
+        cols.push(column(&tangent_network(problem, obs, &d)?));
+    }
+    let sites = site_sensitivities(problem, obs, &cols, &wv);
+    let id = analyze(
+        &cols,
+        &wv,
+        &sv,
+        set.get(problem)?,
+        set.names(&problem.network),
+        set.sizes.clone(),
+    )?;
+    Ok((id, sites))
+}
+
+/// How strongly one observed site (one section of one observation set, one quantity) informs
+/// each parameter component: `sqrt(sum over its instants of (w_k dm_k/dtheta_j)^2)`, in the
+/// data's units per unit of the parameter (weights as in the misfit, NaN data left out).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SiteSensitivity {
+    /// the vessel's name
+    pub vessel: String,
+    /// the observation set's index in the list given
+    pub set: usize,
+    /// the section
+    pub z: f64,
+    /// "area", "flux" or "pressure"
+    pub quantity: String,
+    /// one value per parameter component
+    pub values: Vec<f64>,
+}
+
+/// The largest number of parameter components of the dense analysis.
+pub const MAX_COMPONENTS: usize = 2000;
+
+fn check_size(p: usize) -> Result<()> {
+    if p > MAX_COMPONENTS {
         return Err(Tg1dError::input(
             "parameters",
-            format!("{p} components: the dense analysis is for at most 2000"),
+            format!("{p} components: the dense analysis is for at most {MAX_COMPONENTS}"),
         ));
     }
-    let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
-    // weights and noise per row, NaN data left out
+    Ok(())
+}
+
+/// Weights (0 for NaN data) and noise per row, in the order of [`column`]: every set's area
+/// rows, then every set's flux rows, then the pressure rows of the sets that have pressure.
+fn rows_of(sets: &[&Observations], noise: &Noise) -> (Vec<f64>, Vec<f64>) {
     let mut wv = Vec::new();
     let mut sv = Vec::new();
     let mut rows = |d: &[f64], w: &[f64], sd: f64| {
@@ -82,20 +156,83 @@ pub fn identifiability(
             sv.push(sd);
         }
     };
-    rows(&obs.area, &obs.weight_area, noise.area);
-    rows(&obs.flux, &obs.weight_flux, noise.flux);
-    if let Some(pd) = &obs.pressure {
-        rows(pd, &obs.weight_pressure, noise.pressure);
+    for o in sets {
+        rows(&o.area, &o.weight_area, noise.area);
     }
-    for j in 0..p {
-        let d = set.pushforward(problem, j)?;
-        let t = tangent(problem, obs, &d)?;
-        let mut c = Vec::with_capacity(wv.len());
-        c.extend_from_slice(&t.d_area);
-        c.extend_from_slice(&t.d_flux);
-        c.extend_from_slice(&t.d_pressure);
-        cols.push(c);
+    for o in sets {
+        rows(&o.flux, &o.weight_flux, noise.flux);
     }
+    for o in sets {
+        if let Some(pd) = &o.pressure {
+            rows(pd, &o.weight_pressure, noise.pressure);
+        }
+    }
+    (wv, sv)
+}
+
+/// A tangent run's model-value sensitivities as one column (the order of [`rows_of`]).
+fn column(t: &TangentRun) -> Vec<f64> {
+    let mut c = Vec::with_capacity(t.d_area.len() + t.d_flux.len() + t.d_pressure.len());
+    c.extend_from_slice(&t.d_area);
+    c.extend_from_slice(&t.d_flux);
+    c.extend_from_slice(&t.d_pressure);
+    c
+}
+
+/// Per observed site (set, section, quantity), the weighted sensitivity norms of every column.
+fn site_sensitivities(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    cols: &[Vec<f64>],
+    wv: &[f64],
+) -> Vec<SiteSensitivity> {
+    let mut out = Vec::new();
+    // row offset of each block: areas of every set, fluxes of every set, pressures
+    let mut off = 0;
+    for quantity in ["area", "flux", "pressure"] {
+        for (k, (v, o)) in obs.iter().enumerate() {
+            if quantity == "pressure" && o.pressure.is_none() {
+                continue;
+            }
+            let (nt, nz) = (o.t.len(), o.z.len());
+            for (j, &z) in o.z.iter().enumerate() {
+                let rows: Vec<usize> = (0..nt).map(|i| off + i * nz + j).collect();
+                if rows.iter().all(|&r| wv[r] == 0.0) {
+                    continue;
+                }
+                let values = cols
+                    .iter()
+                    .map(|c| {
+                        rows.iter()
+                            .map(|&r| (wv[r] * c[r]).powi(2))
+                            .sum::<f64>()
+                            .sqrt()
+                    })
+                    .collect();
+                out.push(SiteSensitivity {
+                    vessel: problem.network.name(*v).to_string(),
+                    set: k,
+                    z,
+                    quantity: quantity.to_string(),
+                    values,
+                });
+            }
+            off += nt * nz;
+        }
+    }
+    out
+}
+
+/// The analysis of the weighted sensitivity columns `cols` (rows weighted by `wv`, noise `sv`).
+fn analyze(
+    cols: &[Vec<f64>],
+    wv: &[f64],
+    sv: &[f64],
+    theta: Vec<f64>,
+    names: Vec<String>,
+    sizes: Vec<usize>,
+) -> Result<Identifiability> {
+    let p = cols.len();
     let r = wv.len();
     let mut h = DMatrix::<f64>::zeros(p, p);
     let mut g = DMatrix::<f64>::zeros(p, p);
@@ -115,7 +252,6 @@ pub fn identifiability(
         }
     }
     // relative units: D H D, D = diag(|theta|)
-    let theta = set.get(problem)?;
     let scale: Vec<f64> = theta
         .iter()
         .map(|t| if *t != 0.0 { t.abs() } else { 1.0 })
@@ -186,8 +322,8 @@ pub fn identifiability(
         }
     }
     Ok(Identifiability {
-        names: set.params.iter().map(|x| x.name().to_string()).collect(),
-        sizes: set.sizes.clone(),
+        names,
+        sizes,
         theta,
         gauss_newton: rowmajor(&h),
         scale,

@@ -10,6 +10,7 @@ mod convert;
 mod errors;
 mod estimate;
 mod gil;
+mod identify;
 mod net_estimate;
 mod network;
 mod observations;
@@ -63,6 +64,7 @@ fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(pyo3::wrap_pyfunction!(study_row, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(_from_json, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(network::load_openbf, m)?)?;
+    m.add_function(pyo3::wrap_pyfunction!(identify::identifiability, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(release_snapshot_buffer, m)?)?;
     m.add("PARAM_NAMES", PyTuple::new(m.py(), PARAM_NAMES)?)?;
     m.add("BETA_TRUE", reference::BETA_TRUE)?;
