@@ -147,6 +147,37 @@ pub enum Tg1dError {
         /// the error, with the vessel's node and step
         source: Box<Tg1dError>,
     },
+    /// An error during one cycle of a run to the periodic state
+    /// ([`crate::forward::periodic`]); its step counts from the start of that cycle.
+    #[error("cycle {cycle} of the run to the periodic state: {source}")]
+    InCycle {
+        /// the cycle, from 1
+        cycle: usize,
+        /// the error, with its vessel, node and step in the cycle
+        source: Box<Tg1dError>,
+    },
+    /// A run to the periodic state reached its cap on cycles with a change from one cycle to
+    /// the next still above the tolerance (only when the caller asked for an error; otherwise
+    /// the run returns with `converged == false`).
+    #[error(
+        "no periodic state after {cycles} cycles (max_cycles): vessel '{vessel}' still changes by \
+         {change:.3e} {quantity} from one cycle to the next, above the tolerance {tol:.3e}{hint} -- \
+         raise max_cycles, loosen the tolerance, or start from a state nearer the periodic one (initial=)"
+    )]
+    NotPeriodic {
+        /// cycles run
+        cycles: usize,
+        /// the vessel farthest from its tolerance
+        vessel: String,
+        /// the measure: "mmHg (max |P_k - P_k-1|)" or "(relative change of the state at the cycle's start)"
+        quantity: String,
+        /// its value at the last cycle
+        change: f64,
+        /// its tolerance
+        tol: f64,
+        /// an estimate of the cycles still needed, when the changes contract ("" otherwise)
+        hint: String,
+    },
 }
 
 /// Result alias.
@@ -180,7 +211,8 @@ impl Tg1dError {
                 | Tg1dError::Cfl { .. }
                 | Tg1dError::WallLaw { .. }
                 | Tg1dError::Junction { .. }
-        ) || matches!(self, Tg1dError::InVessel { source, .. } if source.is_unstable_state())
+        ) || matches!(self, Tg1dError::InVessel { source, .. } | Tg1dError::InCycle { source, .. }
+            if source.is_unstable_state())
     }
 
     /// This error, placed in vessel `name` of a network (unchanged for the network of one

@@ -1058,9 +1058,11 @@ pub fn compare(
 pub fn run_problem(data: &CaseData, problem: &Problem, opts: &ModelOptions) -> Result<CaseResult> {
     let t0 = Instant::now();
     let popts = PeriodicOptions {
-        tol: opts.tol,
+        tol_mmhg: None,
+        rtol: Some(opts.tol),
         max_cycles: opts.max_cycles,
-        every: opts.steps_per_ms,
+        every: Some(opts.steps_per_ms),
+        require_converged: false,
     };
     let run = run_to_periodic(problem, &popts)?;
     let model = model_cycle(&run.problem, &run.last);
@@ -1103,9 +1105,11 @@ pub fn periodic_start(
 ) -> Result<(Vec<f64>, Vec<f64>, usize, bool)> {
     // keep only the end of each cycle
     let popts = PeriodicOptions {
-        tol: opts.tol,
+        tol_mmhg: None,
+        rtol: Some(opts.tol),
         max_cycles: opts.max_cycles,
-        every: problem.n_steps,
+        every: Some(problem.n_steps),
+        require_converged: false,
     };
     let run = run_to_periodic(problem, &popts)?;
     let n = run.last.n_nodes;

@@ -1,0 +1,573 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the per-node definitions
+
+//! The periodic-state driver (docs/model.md §9, "The periodic state"): a bifurcation with
+//! Windkessels converges; its state restarted for one more cycle changes by less than the
+//! tolerance and is bitwise the cycle the driver would run next; the per-vessel diagnostics are
+//! those computed by hand; a single vessel gives bitwise the results of the former
+//! single-vessel driver; every misuse is a typed error.
+
+use tg1d_core::forward::net::{simulate_network, NetTrajectory};
+use tg1d_core::forward::periodic::{
+    cycle_of, run_network_to_periodic, run_network_to_periodic_with, run_to_periodic,
+    PeriodicOptions, PeriodicStatus, MMHG,
+};
+use tg1d_core::forward::simulate;
+use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
+use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network};
+use tg1d_core::{Mesh, Tg1dError};
+
+const T: f64 = 0.8;
+const DT: f64 = 1e-4;
+
+fn vessel(len: f64, n_el: usize, a0: f64, b0: f64) -> Vessel {
+    let z: Vec<f64> = (0..=n_el).map(|i| len * i as f64 / n_el as f64).collect();
+    let n = z.len();
+    let a: Vec<f64> = z.iter().map(|&x| a0 * (1.0 - 0.1 * x / len)).collect();
+    Vessel::new(
+        Mesh::from_nodes(z).unwrap(),
+        a,
+        vec![b0; n],
+        0.5,
+        1.0,
+        0.8,
+        1.0,
+        0.0,
+    )
+    .unwrap()
+}
+
+/// One cycle of inflow, periodic: a systolic pulse over a mean flow (cm³/s).
+fn inflow(period: f64, scale: f64) -> Condition {
+    let t: Vec<f64> = (0..=80).map(|k| k as f64 * period / 80.0).collect();
+    let q = t
+        .iter()
+        .map(|&t| {
+            let s = if t < 0.3 * period / T {
+                (std::f64::consts::PI * t / (0.3 * period / T)).sin()
+            } else {
+                0.0
+            };
+            scale * (5.0 + 20.0 * s * s)
+        })
+        .collect();
+    Condition::Flux(Series::new("q", t, q, true).unwrap())
+}
+
+fn wk(r1: f64, c: f64, r2: f64) -> Condition {
+    Condition::Windkessel(Windkessel::new(r1, c, r2, 0.0).unwrap())
+}
+
+/// A parent and two children with RCR outlets, from rest.
+fn bifurcation() -> NetProblem {
+    let s = |x: &str| x.to_string();
+    let net = Network::new(
+        vec![
+            (s("p"), vessel(10.0, 20, 0.8, 1.5e6)),
+            (s("c1"), vessel(8.0, 16, 0.45, 1.8e6)),
+            (s("c2"), vessel(7.0, 15, 0.4, 2.0e6)),
+        ],
+        vec![Junction::new(
+            &["p"],
+            &["c1", "c2"],
+            JunctionPressure::Total,
+        )],
+        vec![(s("p"), inflow(T, 1.0))],
+        vec![
+            (s("c1"), wk(2000.0, 3e-5, 3.0e4)),
+            (s("c2"), wk(2200.0, 2.5e-5, 3.5e4)),
+        ],
+    )
+    .unwrap();
+    NetProblem::new(net, DT, 3 * 8000, None).unwrap()
+}
+
+fn opts(tol_mmhg: f64, max_cycles: usize) -> PeriodicOptions {
+    PeriodicOptions {
+        tol_mmhg: Some(tol_mmhg),
+        max_cycles,
+        ..PeriodicOptions::default()
+    }
+}
+
+/// max over kept instants and nodes of |P_a - P_b| per vessel, by hand.
+fn dp_max(p: &NetProblem, a: &NetTrajectory, b: &NetTrajectory) -> Vec<f64> {
+    (0..p.network.len())
+        .map(|v| {
+            let ves = p.network.vessel(v);
+            let (pa, pb) = (ves.pressure_rows(&a.area[v]), ves.pressure_rows(&b.area[v]));
+            pa.iter()
+                .zip(&pb)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        })
+        .collect()
+}
+
+#[test]
+fn a_bifurcation_with_windkessels_reaches_the_periodic_state() {
+    let p = bifurcation();
+    assert_eq!(cycle_of(&p).unwrap(), (T, 8000));
+    let mut seen = Vec::new();
+    let run = run_network_to_periodic_with(&p, &opts(0.5, 40), &mut |c| {
+        seen.push((c.cycle, c.dp_max_mmhg, c.converged));
+        true
+    })
+    .unwrap();
+    let r = &run.report;
+    println!("{}", r.table(None));
+    assert_eq!(r.status, PeriodicStatus::Converged);
+    assert!(r.cycles >= 3 && r.cycles < 40, "{} cycles", r.cycles);
+    assert_eq!(r.steps_per_cycle, 8000);
+    assert_eq!(r.every, 80);
+    assert_eq!(run.last.t.len(), 101);
+    // one progress call per cycle, the last one converged
+    assert_eq!(seen.len(), r.cycles);
+    assert!(seen.iter().enumerate().all(|(k, s)| s.0 == k + 1));
+    assert!(seen[0].1.is_nan() && seen.last().unwrap().2);
+    // the changes contract from cycle to cycle (past the first two)
+    for v in &r.vessels {
+        let d: Vec<f64> = v.history.iter().map(|h| h.dp_max).collect();
+        for w in d[1..].windows(2) {
+            assert!(w[1] < w[0], "{}: {d:?}", v.name);
+        }
+        assert!(v.met_at.is_some() && v.last().dp_max < 0.5 * MMHG);
+        assert!(v.last().dp_rms_mid <= v.last().dp_max);
+        assert!(v.rate.unwrap() < 1.0);
+    }
+    // the mean pressure of the periodic state is about Q_mean R (R2 of both outlets in parallel)
+    let pr = p.network.vessel(0).pressure_rows(&run.last.area[0]);
+    let n = run.last.n_nodes[0];
+    let mean: f64 =
+        (0..run.last.t.len() - 1).map(|k| pr[k * n]).sum::<f64>() / (run.last.t.len() - 1) as f64;
+    // mean inflow 5 + 20 (0.3 / 2) / 0.8, the outlets' R1 + R2 in parallel
+    let q_mean = 5.0 + 20.0 * 0.15 / T;
+    let want = q_mean / (1.0 / 32000.0 + 1.0 / 37200.0);
+    assert!(
+        (mean - want).abs() < 0.15 * want,
+        "mean inlet pressure {mean} against {want}"
+    );
+}
+
+#[test]
+fn the_periodic_state_restarted_changes_by_less_than_the_tolerance() {
+    let p = bifurcation();
+    let tol = 0.5;
+    let run = run_network_to_periodic(&p, &opts(tol, 40)).unwrap();
+    assert!(run.report.converged());
+    let next = run.next_problem();
+    assert_eq!(next.n_steps, 8000);
+    let tr = simulate_network(&next, run.report.every).unwrap();
+    let d = dp_max(&p, &tr, &run.last);
+    for (v, d) in d.iter().enumerate() {
+        assert!(*d < tol * MMHG, "vessel {v}: {} mmHg", d / MMHG);
+    }
+    // and it is bitwise the cycle the driver runs next
+    let more = run_network_to_periodic(
+        &p,
+        &PeriodicOptions {
+            tol_mmhg: Some(1e-9),
+            max_cycles: run.report.cycles + 1,
+            ..PeriodicOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(more.report.status, PeriodicStatus::MaxCycles);
+    for v in 0..3 {
+        assert_eq!(more.last.area[v], tr.area[v]);
+        assert_eq!(more.last.flux[v], tr.flux[v]);
+    }
+}
+
+/// Two separate vessels in one network (a network may have several parts, each with its
+/// conditions): "fast" drains into a Windkessel of a short time constant, "slow" into one of
+/// ten cycles; a third, "still", has no inflow at all. The diagnostics must say that "slow"
+/// converges last, and every number must be the one computed by hand from the cycles.
+#[test]
+fn per_vessel_diagnostics_are_those_computed_by_hand() {
+    let s = |x: &str| x.to_string();
+    let net = Network::new(
+        vec![
+            (s("fast"), vessel(6.0, 12, 0.5, 1.5e6)),
+            (s("slow"), vessel(6.0, 12, 0.5, 1.5e6)),
+            (s("still"), vessel(5.0, 10, 0.4, 1.5e6)),
+        ],
+        vec![],
+        vec![
+            (s("fast"), inflow(T, 0.5)),
+            (s("slow"), inflow(T, 0.5)),
+            (s("still"), inflow(T, 0.0)),
+        ],
+        vec![
+            (s("fast"), wk(1500.0, 2e-6, 3e4)),
+            (s("slow"), wk(1500.0, 2.7e-4, 3e4)),
+            (s("still"), wk(1500.0, 1e-5, 3e4)),
+        ],
+    )
+    .unwrap();
+    let p = NetProblem::new(net, DT, 8000, None).unwrap();
+    let o = PeriodicOptions {
+        tol_mmhg: Some(2.0),
+        rtol: None,
+        max_cycles: 4,
+        every: Some(100),
+        require_converged: false,
+    };
+    let run = run_network_to_periodic(&p, &o).unwrap();
+    let r = &run.report;
+    assert_eq!(r.status, PeriodicStatus::MaxCycles);
+    assert_eq!(r.cycles, 4);
+    // the cycles by hand
+    let mut q = p.clone();
+    let mut trs = Vec::new();
+    for _ in 0..4 {
+        let tr = simulate_network(&q, 100).unwrap();
+        let k = tr.t.len() - 1;
+        q.initial = Some(
+            (0..3)
+                .map(|v| {
+                    let n = tr.n_nodes[v];
+                    (tr.area[v][k * n..].to_vec(), tr.flux[v][k * n..].to_vec())
+                })
+                .collect(),
+        );
+        trs.push(tr);
+    }
+    for c in 1..4 {
+        let d = dp_max(&p, &trs[c], &trs[c - 1]);
+        for v in 0..3 {
+            let h = &r.vessels[v].history[c];
+            assert_eq!(h.dp_max, d[v], "cycle {} vessel {v}", c + 1);
+            assert_eq!(h.ratio, d[v] / (2.0 * MMHG));
+            // the place of the maximum holds it
+            let ves = p.network.vessel(v);
+            let n = ves.mesh.n_nodes();
+            let row = trs[c].t.iter().position(|&t| t == h.dp_t).unwrap();
+            let pa = ves.pressure_rows(&trs[c].area[v]);
+            let pb = ves.pressure_rows(&trs[c - 1].area[v]);
+            let i = row * n + h.dp_node;
+            assert_eq!((pa[i] - pb[i]).abs(), h.dp_max);
+            assert_eq!(h.dp_z, ves.mesh.z()[h.dp_node]);
+            // openBF's measure at the middle node
+            let m = n / 2;
+            let rows = trs[c].t.len();
+            let s2: f64 = (0..rows)
+                .map(|k| (pa[k * n + m] - pb[k * n + m]).powi(2))
+                .sum();
+            assert_eq!(h.dp_rms_mid, (s2 / rows as f64).sqrt());
+        }
+    }
+    assert!(r.vessels.iter().all(|v| v.history[0].dp_max.is_nan()));
+    let names = |i: usize| r.vessels[i].name.as_str();
+    // "still" never moves: it passes from the second cycle on, exactly
+    assert_eq!(r.vessels[2].met_at, Some(2));
+    assert!(r.vessels[2].last().dp_max < 1e-9 * MMHG);
+    assert_eq!(r.vessels[2].cycles_to_go, Some(0));
+    // "fast" has converged, "slow" has not and is the limiting, the slowest vessel
+    assert!(r.vessels[0].met_at.is_some(), "{}", r.table(None));
+    assert_eq!(r.vessels[1].met_at, None);
+    assert_eq!(names(r.limiting()), "slow");
+    assert_eq!(names(r.slowest()), "slow");
+    let slow = &r.vessels[1];
+    let rate = slow.rate.unwrap();
+    assert_eq!(rate, slow.history[3].ratio / slow.history[2].ratio);
+    assert!(rate > 0.5 && rate < 1.0, "{rate}");
+    let togo = slow.cycles_to_go.unwrap();
+    assert!(slow.last().ratio * rate.powi(togo as i32) < 1.0);
+    assert!(slow.last().ratio * rate.powi(togo as i32 - 1) >= 1.0);
+    // the table: worst first, every vessel, and a limit
+    let t = r.table(None);
+    let (a, b, c) = (
+        t.find("\nslow").unwrap(),
+        t.find("\nfast").unwrap(),
+        t.find("\nstill").unwrap(),
+    );
+    assert!(a < b && b < c, "{t}");
+    assert!(r.table(Some(1)).contains("... 2 more vessels"));
+    assert!(r.message().contains("'slow'"), "{}", r.message());
+    // the same run asked to converge is a typed error naming that vessel
+    let e = run_network_to_periodic(
+        &p,
+        &PeriodicOptions {
+            require_converged: true,
+            ..o
+        },
+    )
+    .unwrap_err();
+    match &e {
+        Tg1dError::NotPeriodic {
+            cycles,
+            vessel,
+            change,
+            tol,
+            ..
+        } => {
+            assert_eq!((*cycles, vessel.as_str(), *tol), (4, "slow", 2.0));
+            assert_eq!(*change, slow.last().dp_max / MMHG);
+        }
+        e => panic!("{e}"),
+    }
+    assert!(!e.is_unstable_state());
+    let msg = e.to_string();
+    assert!(
+        msg.contains("max_cycles") && msg.contains("more cycles"),
+        "{msg}"
+    );
+}
+
+/// The single-vessel driver as it was before networks (a copy of its loop): the results of the
+/// network driver on the network of one vessel must be bitwise these.
+fn old_driver(
+    problem: &Problem,
+    tol: f64,
+    max_cycles: usize,
+    every: usize,
+) -> (usize, Vec<f64>, bool, Vec<f64>, Vec<f64>, Problem) {
+    let mut p = problem.clone();
+    let n = p.vessel.mesh.n_nodes();
+    let mut changes = Vec::new();
+    for cycle in 1..=max_cycles {
+        let tr = simulate(&p, every).unwrap();
+        let k = tr.t.len() - 1;
+        let (a1, q1) = (&tr.area[k * n..(k + 1) * n], &tr.flux[k * n..(k + 1) * n]);
+        let (a0, q0) = p.initial_state();
+        let qmax = tr
+            .flux
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+            .max(1e-300);
+        let mut ch = 0.0f64;
+        for i in 0..n {
+            ch = ch
+                .max((a1[i] - a0[i]).abs() / p.vessel.a0[i])
+                .max((q1[i] - q0[i]).abs() / qmax);
+        }
+        changes.push(ch);
+        if ch < tol || cycle == max_cycles {
+            return (cycle, changes, ch < tol, tr.area, tr.flux, p);
+        }
+        p.initial_area = Some(a1.to_vec());
+        p.initial_flux = Some(q1.to_vec());
+    }
+    unreachable!()
+}
+
+fn single(n_steps: usize) -> Problem {
+    let dt = T / n_steps as f64;
+    let v = vessel(12.0, 30, 0.7, 1.5e6);
+    let Condition::Flux(s) = inflow(T, 1.0) else {
+        unreachable!()
+    };
+    // the samples on the steps, as the Boileau cases have them
+    let t: Vec<f64> = (0..=n_steps).map(|k| k as f64 * dt).collect();
+    let mut q: Vec<f64> = t
+        .iter()
+        .map(|&x| {
+            let (k, w) = s.weights(x).unwrap();
+            (1.0 - w) * s.v[k] + w * s.v[k + 1]
+        })
+        .collect();
+    q[n_steps] = q[0];
+    let inlet = Condition::Flux(Series::new("inflow", t, q, true).unwrap());
+    Problem::new(v, inlet, wk(2000.0, 4e-5, 2.5e4), dt, n_steps, None).unwrap()
+}
+
+#[test]
+fn a_single_vessel_gives_bitwise_the_former_driver() {
+    let p = single(8000);
+    for (tol, every) in [(1e-3, 80), (1e-4, 8000), (1e-2, 1)] {
+        let (cycles, changes, conv, area, flux, last_p) = old_driver(&p, tol, 30, every);
+        let run = run_to_periodic(
+            &p,
+            &PeriodicOptions {
+                tol_mmhg: None,
+                rtol: Some(tol),
+                max_cycles: 30,
+                every: Some(every),
+                require_converged: false,
+            },
+        )
+        .unwrap();
+        assert!(conv, "tol {tol}: {changes:?}");
+        assert_eq!(run.cycles, cycles);
+        assert_eq!(run.converged, conv);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&run.changes), bits(&changes));
+        assert_eq!(bits(&run.last.area), bits(&area));
+        assert_eq!(bits(&run.last.flux), bits(&flux));
+        assert_eq!(run.problem, last_p);
+        assert_eq!(run.report.vessels.len(), 1);
+        assert_eq!(run.report.vessels[0].name, "vessel");
+    }
+}
+
+#[test]
+fn a_restart_from_the_returned_state_is_the_next_cycle_for_every_kind_of_end() {
+    // non-reflecting and reflection ends measure from the problem's initial state: the state the
+    // driver returns must reproduce its next cycle all the same
+    for outlet in [
+        Condition::NonReflecting,
+        Condition::Reflection(0.4),
+        wk(2000.0, 4e-5, 2.5e4),
+    ] {
+        let mut p = single(4000);
+        p.outlet = outlet.clone();
+        let o = |m| PeriodicOptions {
+            tol_mmhg: Some(1e-12),
+            max_cycles: m,
+            every: Some(40),
+            ..PeriodicOptions::default()
+        };
+        let three = run_network_to_periodic(&NetProblem::from_problem(&p).unwrap(), &o(3)).unwrap();
+        let four = run_to_periodic(&p, &o(4)).unwrap();
+        let tr = simulate_network(&three.next_problem(), 40).unwrap();
+        assert_eq!(four.last.area, tr.area[0], "{outlet:?}");
+        assert_eq!(four.last.flux, tr.flux[0], "{outlet:?}");
+    }
+}
+
+#[test]
+fn a_callback_can_stop_the_run() {
+    let p = bifurcation();
+    let mut calls = 0;
+    let run = run_network_to_periodic_with(&p, &opts(0.01, 40), &mut |c| {
+        calls += 1;
+        c.cycle < 2
+    })
+    .unwrap();
+    assert_eq!((calls, run.report.cycles), (2, 2));
+    assert_eq!(run.report.status, PeriodicStatus::Stopped);
+    assert!(run.report.message().contains("stopped"));
+}
+
+fn says(e: Tg1dError, words: &[&str]) {
+    let m = e.to_string();
+    for w in words {
+        assert!(m.contains(w), "{m:?} lacks {w:?}");
+    }
+}
+
+#[test]
+fn misuse_and_failures_are_typed_errors() {
+    let p = bifurcation();
+    let run = |p: &NetProblem, o: &PeriodicOptions| run_network_to_periodic(p, o).unwrap_err();
+    let o = PeriodicOptions::default();
+    says(
+        run(&p, &PeriodicOptions { max_cycles: 0, ..o }),
+        &["max_cycles", "at least 1"],
+    );
+    says(
+        run(
+            &p,
+            &PeriodicOptions {
+                tol_mmhg: None,
+                rtol: None,
+                ..o
+            },
+        ),
+        &["tol_mmhg, rtol", "both None"],
+    );
+    says(
+        run(
+            &p,
+            &PeriodicOptions {
+                tol_mmhg: Some(-1.0),
+                ..o
+            },
+        ),
+        &["tol_mmhg", "> 0"],
+    );
+    says(
+        run(
+            &p,
+            &PeriodicOptions {
+                rtol: Some(f64::NAN),
+                ..o
+            },
+        ),
+        &["rtol", "> 0"],
+    );
+    says(
+        run(
+            &p,
+            &PeriodicOptions {
+                every: Some(0),
+                ..o
+            },
+        ),
+        &["every", "at least 1"],
+    );
+    // a non-periodic inlet
+    let mut q = p.clone();
+    let spec = q.network.spec().clone();
+    let np = |spec: tg1d_core::network::NetworkSpec, dt: f64| {
+        NetProblem::new(
+            Network::new(spec.vessels, spec.junctions, spec.inlets, spec.outlets).unwrap(),
+            dt,
+            100,
+            None,
+        )
+        .unwrap()
+    };
+    let mut s2 = spec.clone();
+    let Condition::Flux(mut series) = s2.inlets[0].1.clone() else {
+        unreachable!()
+    };
+    series.periodic = false;
+    s2.inlets[0].1 = Condition::Flux(series.clone());
+    q = np(s2, DT);
+    says(
+        run(&q, &o),
+        &[
+            "vessel 'p' start (z = 0) flux",
+            "not periodic",
+            "periodic=True",
+        ],
+    );
+    // two periodic conditions of different periods
+    let mut s3 = spec.clone();
+    s3.outlets[1].1 = Condition::Pressure(
+        Series::new("p", vec![0.0, 0.5, 1.0], vec![0.0, 100.0, 0.0], true).unwrap(),
+    );
+    says(
+        run(&np(s3, DT), &o),
+        &["vessel 'c2' end (z = L) pressure", "period 1 s", "0.8 s"],
+    );
+    // nothing sets the cycle
+    let mut s4 = spec.clone();
+    s4.inlets = vec![("p".into(), Condition::NonReflecting)];
+    says(run(&np(s4, DT), &o), &["no periodic samples"]);
+    // a cycle that is no whole number of steps
+    says(
+        run(&np(spec.clone(), 3e-4), &o),
+        &["dt", "not a whole number", "T/2667"],
+    );
+    // a state error inside a cycle names the cycle (and its own place), and stays a state error
+    let mut s5 = spec;
+    s5.inlets[0].1 = inflow(T, 200.0);
+    let e = run(&np(s5, DT), &o);
+    assert!(e.is_unstable_state(), "{e}");
+    match &e {
+        Tg1dError::InCycle { cycle, source } => {
+            assert_eq!(*cycle, 1);
+            assert!(
+                matches!(
+                    **source,
+                    Tg1dError::InVessel { .. } | Tg1dError::Junction { .. }
+                ),
+                "{source}"
+            );
+        }
+        e => panic!("{e}"),
+    }
+    says(e, &["cycle 1 of the run to the periodic state", "step"]);
+    // a single vessel names its ends as the single-vessel problem does
+    let mut sp = single(800);
+    let Condition::Flux(mut s) = sp.inlet.clone() else {
+        unreachable!()
+    };
+    s.periodic = false;
+    sp.inlet = Condition::Flux(s);
+    says(
+        run_to_periodic(&sp, &o).unwrap_err(),
+        &["invalid input `inlet flux`", "not periodic"],
+    );
+}
