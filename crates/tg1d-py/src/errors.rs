@@ -73,6 +73,13 @@ create_exception!(
     "The Newton iteration of a network junction did not converge (attributes: junction, step, iterations, residual)."
 );
 
+create_exception!(
+    tg1d,
+    NotPeriodicError,
+    Tg1dError,
+    "A run to the periodic state reached max_cycles above its tolerance (attributes: cycles, vessel, change, tol)."
+);
+
 /// The Python class an error maps onto.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
@@ -94,6 +101,8 @@ pub enum Kind {
     Estimation,
     /// `tg1d.JunctionError`
     Junction,
+    /// `tg1d.NotPeriodicError`
+    NotPeriodic,
     /// `tg1d.Tg1dError` (a variant added to the core after this binding)
     Other,
 }
@@ -111,6 +120,7 @@ impl Kind {
             Kind::WallLaw => "WallLawError",
             Kind::Estimation => "EstimationError",
             Kind::Junction => "JunctionError",
+            Kind::NotPeriodic => "NotPeriodicError",
             Kind::Other => "Tg1dError",
         }
     }
@@ -127,6 +137,7 @@ impl Kind {
             Kind::WallLaw => py.get_type::<WallLawError>(),
             Kind::Estimation => py.get_type::<EstimationError>(),
             Kind::Junction => py.get_type::<JunctionError>(),
+            Kind::NotPeriodic => py.get_type::<NotPeriodicError>(),
             Kind::Other => py.get_type::<Tg1dError>(),
         }
     }
@@ -146,6 +157,9 @@ pub fn kind(e: &CoreError) -> Kind {
         CoreError::Junction { .. } => Kind::Junction,
         // an error inside one vessel of a network: the class of the error itself
         CoreError::InVessel { source, .. } => kind(source),
+        // an error in one cycle of a run to the periodic state: likewise
+        CoreError::InCycle { source, .. } => kind(source),
+        CoreError::NotPeriodic { .. } => Kind::NotPeriodic,
         // the core enum is #[non_exhaustive]
         _ => Kind::Other,
     }
@@ -256,6 +270,23 @@ pub fn attributes(e: &CoreError) -> Vec<(&'static str, Attr)> {
             a.push(("vessel", Str(vessel.clone())));
             a
         }
+        CoreError::InCycle { cycle, source } => {
+            let mut a = attributes(source);
+            a.push(("cycle", Int(*cycle)));
+            a
+        }
+        CoreError::NotPeriodic {
+            cycles,
+            vessel,
+            change,
+            tol,
+            ..
+        } => vec![
+            ("cycles", Int(*cycles)),
+            ("vessel", Str(vessel.clone())),
+            ("change", Float(*change)),
+            ("tol", Float(*tol)),
+        ],
         _ => Vec::new(),
     }
 }
@@ -285,6 +316,7 @@ pub fn to_pyerr_at(e: CoreError, prefix: Option<&str>) -> PyErr {
             Kind::WallLaw => WallLawError::new_err(msg),
             Kind::Estimation => EstimationError::new_err(msg),
             Kind::Junction => JunctionError::new_err(msg),
+            Kind::NotPeriodic => NotPeriodicError::new_err(msg),
             Kind::Other => Tg1dError::new_err(msg),
         };
         let value = err.value(py);
@@ -364,7 +396,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 }
 
 /// Every kind, for registration and tests.
-pub const ALL_KINDS: [Kind; 10] = [
+pub const ALL_KINDS: [Kind; 11] = [
     Kind::Input,
     Kind::Data,
     Kind::NegativeArea,
@@ -374,6 +406,7 @@ pub const ALL_KINDS: [Kind; 10] = [
     Kind::WallLaw,
     Kind::Estimation,
     Kind::Junction,
+    Kind::NotPeriodic,
     Kind::Other,
 ];
 
@@ -441,6 +474,17 @@ mod tests {
                 CoreError::Estimation("no parameter".into()),
                 Kind::Estimation,
             ),
+            (
+                CoreError::NotPeriodic {
+                    cycles: 5,
+                    vessel: "aorta".into(),
+                    quantity: "mmHg".into(),
+                    change: 2.5,
+                    tol: 1.0,
+                    hint: String::new(),
+                },
+                Kind::NotPeriodic,
+            ),
         ]
     }
 
@@ -474,6 +518,26 @@ mod tests {
         assert_eq!(attributes(&e), vec![("name", Attr::Str("beta".into()))]);
         let e = CoreError::Estimation("x".into());
         assert!(attributes(&e).is_empty());
+        // an error in a vessel in a cycle: the class of the error, its place, vessel and cycle
+        let e = CoreError::InCycle {
+            cycle: 3,
+            source: Box::new(CoreError::InVessel {
+                vessel: "aorta".into(),
+                source: Box::new(CoreError::Cfl {
+                    cfl: 0.9,
+                    limit: 0.577,
+                    node: 5,
+                    step: 0,
+                    dt: 1e-4,
+                    dt_max: 4e-5,
+                }),
+            }),
+        };
+        assert_eq!(kind(&e), Kind::Cfl);
+        let a = attributes(&e);
+        assert!(a.contains(&("node", Attr::Int(5))));
+        assert!(a.contains(&("vessel", Attr::Str("aorta".into()))));
+        assert!(a.contains(&("cycle", Attr::Int(3))));
     }
 
     /// The Python side of the mapping: class, base classes, message and attributes (needs the

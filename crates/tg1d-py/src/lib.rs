@@ -12,6 +12,7 @@ mod estimate;
 mod gil;
 mod network;
 mod observations;
+mod periodic;
 mod pickling;
 mod problem;
 mod study;
@@ -55,6 +56,7 @@ fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyMisfit>()?;
     m.add_class::<PySimulation>()?;
     m.add_class::<PyProblem>()?;
+    m.add_class::<periodic::PyPeriodicResult>()?;
     m.add_class::<PyTruth>()?;
     m.add_function(pyo3::wrap_pyfunction!(estimate::estimate, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(estimate::estimate_batch, m)?)?;

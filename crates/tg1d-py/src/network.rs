@@ -335,12 +335,27 @@ pub(crate) fn simulate(py: Python<'_>, p: &NetProblem, every: usize) -> Result<P
         py,
         |_| -> tg1d_core::Result<(NetTrajectory, Vec<Vec<f64>>)> {
             let tr = simulate_network(p, every)?;
-            let pr = (0..p.network.len())
-                .map(|v| p.network.vessel(v).pressure_rows(&tr.area[v]))
-                .collect();
+            let pr = pressures_of(p, &tr);
             Ok((tr, pr))
         },
     )?;
+    net_simulation(py, p, tr, pressures)
+}
+
+/// The pressure rows of every vessel of a trajectory (run with the GIL released).
+pub(crate) fn pressures_of(p: &NetProblem, tr: &NetTrajectory) -> Vec<Vec<f64>> {
+    (0..p.network.len())
+        .map(|v| p.network.vessel(v).pressure_rows(&tr.area[v]))
+        .collect()
+}
+
+/// A `tg1d.NetworkSimulation` of a trajectory and its pressures.
+pub(crate) fn net_simulation(
+    py: Python<'_>,
+    p: &NetProblem,
+    tr: NetTrajectory,
+    pressures: Vec<Vec<f64>>,
+) -> Result<PyNetSimulation> {
     let names: Vec<String> = p.network.names().map(String::from).collect();
     let mut vessels = Vec::with_capacity(names.len());
     for (v, pr) in pressures.into_iter().enumerate() {

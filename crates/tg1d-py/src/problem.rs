@@ -362,6 +362,41 @@ impl PyProblem {
         .into_any())
     }
 
+    /// Run cycle after cycle, each from the end of the one before, until the change from one
+    /// cycle to the next is below the tolerance at every vessel (docs/model.md §9, "The
+    /// periodic state"). The cycle is the period of the periodic boundary samples (all of one
+    /// period, a whole number of steps `dt`); the problem's `n_steps` is not used.
+    ///
+    /// Keywords: `tol_mmhg=1.0` (max over the kept instants and every node of
+    /// `|P_k - P_{k-1}|`, mmHg; None: off), `rtol=None` (relative change of the state at the
+    /// cycle's start), `max_cycles=50`, `every=None` (keep and compare every k-th step of a
+    /// cycle; None: about 100 per cycle), `progress=False` (a line per cycle on stderr),
+    /// `callback=None` (called with a dict after every cycle; raise StopIteration to stop),
+    /// `require_converged=False` (at the cap raise `tg1d.NotPeriodicError` instead of
+    /// returning `converged == False`).
+    ///
+    /// Returns a `tg1d.PeriodicResult`: `.converged`, `.cycles`, `.initial` (the periodic
+    /// state, for `initial=`), `.problem` (one cycle from it), `.simulation` (the last cycle),
+    /// `.report` and `.table()` (per vessel: the change, where, how fast it contracts).
+    ///
+    /// >>> res = problem.periodic(tol_mmhg=1.0, max_cycles=30)
+    /// >>> res.converged, res.cycles
+    /// (True, 7)
+    /// >>> print(res.table(limit=5))
+    /// >>> p2 = tg1d.Problem(problem.network, dt=problem.dt, n_steps=res.steps_per_cycle,
+    /// ...                   initial=res.initial)
+    #[pyo3(
+        signature = (**options),
+        text_signature = "($self, *, tol_mmhg=1.0, rtol=None, max_cycles=50, every=None, progress=False, callback=None, require_converged=False)"
+    )]
+    fn periodic(
+        &self,
+        py: Python<'_>,
+        options: Option<&Bound<'_, PyDict>>,
+    ) -> Result<crate::periodic::PyPeriodicResult> {
+        crate::periodic::periodic(py, self, options)
+    }
+
     /// The misfit of the observations (one forward run, no history kept).
     fn misfit(&self, py: Python<'_>, obs: &Bound<'_, PyAny>) -> Result<PyMisfit> {
         let p = match &self.kind {
