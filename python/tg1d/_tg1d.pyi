@@ -28,7 +28,9 @@ __all__ = [
     "NonFiniteError",
     "NonReflecting",
     "Observations",
+    "NotPeriodicError",
     "PARAM_NAMES",
+    "PeriodicResult",
     "Pressure",
     "Problem",
     "SAMPLINGS",
@@ -68,6 +70,10 @@ class CflError(Tg1dError): ...
 class WallLawError(Tg1dError): ...
 class EstimationError(Tg1dError): ...
 class JunctionError(Tg1dError): ...
+class NotPeriodicError(Tg1dError):
+    """A run to the periodic state reached ``max_cycles`` above its tolerance (with
+    ``require_converged=True`` or from ``PeriodicResult.check_converged()``); attributes
+    ``cycles``, ``vessel`` (the one farthest from its tolerance), ``change``, ``tol``."""
 
 # -- model -------------------------------------------------------------------------------------
 
@@ -360,6 +366,107 @@ class Problem:
     @staticmethod
     def from_json(s: str) -> Problem: ...
     def __reduce__(self) -> Tuple[Any, Tuple[str, str]]: ...
+    def periodic(
+        self,
+        *,
+        tol_mmhg: Optional[float] = 1.0,
+        rtol: Optional[float] = None,
+        max_cycles: int = 50,
+        every: Optional[int] = None,
+        progress: bool = False,
+        callback: Optional[Callable[[Dict[str, Any]], Any]] = None,
+        require_converged: bool = False,
+    ) -> PeriodicResult:
+        """Run cycle after cycle, each from the end of the one before, until the change from one
+        cycle to the next is below the tolerance at every vessel (docs/model.md section 9, "The
+        periodic state").
+
+        The cycle is the period ``T`` of the periodic boundary samples (every sampled condition
+        periodic, one period for all; ``T / dt`` a whole number of steps); the problem's
+        ``n_steps`` is not used. Criteria, per vessel, cycle ``k`` against ``k - 1``:
+        ``tol_mmhg``: ``max |P_k - P_{k-1}|`` over the kept instants (``every``) and every node,
+        in mmHg (None turns it off); ``rtol``: the relative change of the state at the cycle's
+        start, ``max(|dA| / A0, |dQ| / max|Q|)``. All given criteria must pass at every vessel.
+
+        ``progress=True`` writes a line per cycle to stderr; ``callback(info)`` gets a dict
+        (``cycle``, ``max_cycles``, ``vessel``, ``dp_max_mmhg``, ``rel``, ``ratio``,
+        ``converged``, ``seconds``, ``elapsed``) after every cycle and may raise StopIteration to
+        stop (status ``"stopped"``). At ``max_cycles`` the result has ``converged == False``
+        (status ``"max_cycles"``), or, with ``require_converged=True``, NotPeriodicError is
+        raised. A state error in a cycle keeps its class and gains the attribute ``cycle``.
+
+        >>> from tg1d.examples.bifurcation import bifurcation
+        >>> problem = bifurcation()               # three vessels, RCR outlets, from rest
+        >>> res = problem.periodic(tol_mmhg=0.5)
+        >>> res.converged, res.cycles, res.slowest
+        (True, 9, 'c1')
+        >>> print(res.table(limit=1), end="")     # doctest: +ELLIPSIS
+        periodic after 9 cycles (max |dP| < 0.5 mmHg); the last vessel to get there: 'c1' ...
+        vessel  max|dP| mmHg    at z cm    at t s  rms mid mmHg  rel change     x tol  met at    rate  to go
+        c1            0.4265      2.000    0.0000        0.3154    3.460e-4     0.853       9   0.509      0
+        ... 2 more vessels
+        >>> again = tg1d.Problem(problem.network, dt=problem.dt, n_steps=res.steps_per_cycle,
+        ...                      initial=res.initial)
+        >>> again == res.problem
+        True
+        """
+        ...
+
+@final
+class PeriodicResult:
+    """The result of ``Problem.periodic``."""
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def status(self) -> str:
+        """``"converged"``, ``"max_cycles"`` or ``"stopped"``."""
+    @property
+    def cycles(self) -> int: ...
+    @property
+    def message(self) -> str: ...
+    @property
+    def period(self) -> float: ...
+    @property
+    def steps_per_cycle(self) -> int: ...
+    @property
+    def every(self) -> int: ...
+    @property
+    def tol_mmhg(self) -> Optional[float]: ...
+    @property
+    def rtol(self) -> Optional[float]: ...
+    @property
+    def seconds(self) -> float: ...
+    @property
+    def cycle_seconds(self) -> _F64: ...
+    @property
+    def changes(self) -> _F64: ...
+    @property
+    def initial(self) -> Any:
+        """The periodic state (the end of the last cycle): ``(area, flux)`` for one vessel, a
+        dict name -> ``(area, flux)`` for a network; give it as ``initial=`` to a Problem."""
+    @property
+    def problem(self) -> Problem:
+        """One cycle from ``initial`` (the next cycle)."""
+    @property
+    def simulation(self) -> Any:
+        """The last cycle run, kept every ``every`` steps (Simulation or NetworkSimulation)."""
+    @property
+    def names(self) -> List[str]: ...
+    @property
+    def limiting(self) -> str:
+        """The vessel farthest from its tolerance at the last cycle."""
+    @property
+    def slowest(self) -> str:
+        """The vessel that met the criteria last (one still failing counts as the latest)."""
+    @property
+    def report(self) -> Dict[str, Dict[str, Any]]:
+        """Per vessel at the last cycle: ``dp_max_mmhg``, ``dp_node``, ``dp_z``, ``dp_t``,
+        ``dp_rms_mid_mmhg`` (openBF's measure), ``rel``, ``ratio`` (below 1 passes), ``met_at``,
+        ``rate``, ``cycles_to_go``, and ``history`` (arrays over the cycles)."""
+    def table(self, limit: Optional[int] = None) -> str:
+        """The per-vessel table at the last cycle, worst first."""
+    def check_converged(self) -> None:
+        """Raise NotPeriodicError unless converged."""
 
 def _from_json(kind: str, state: str) -> Any: ...
 

@@ -1,6 +1,9 @@
-"""The command line: ``tg1d demo [--json] [--out DIR]`` and ``tg1d run CONFIG.toml``.
+"""The command line: ``tg1d demo [--json] [--out DIR]``, ``tg1d run CONFIG.toml`` and
+``tg1d run MODEL.yaml [--periodic]`` (an openBF model, for given cycles or to its periodic state).
 
 Results go to stdout (a table, or one JSON object with ``--json``); progress goes to stderr.
+Exit status: 0 done, 1 an error, 2 bad usage, 3 ``--periodic`` stopped at ``--max-cycles``
+before the periodic state (the outputs are written all the same), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -109,23 +112,64 @@ def _network_figure(sim, sites, path: Path) -> Path:
     return path
 
 
+def _initial_from(path: str, net) -> Dict[str, Any]:
+    """A network's initial state from an ``.npz`` of ``<name>.area`` / ``<name>.flux`` arrays
+    (``periodic_state.npz`` of ``tg1d run --periodic``)."""
+    try:
+        data = np.load(path)
+    except (OSError, ValueError) as e:
+        raise _tg1d.InputError(f"invalid input `--initial`: cannot read {path} ({e}) -- give the "
+                               "periodic_state.npz a run with --periodic wrote") from None
+    init = {}
+    for name in net.names:
+        if f"{name}.area" not in data or f"{name}.flux" not in data:
+            raise _tg1d.InputError(f"invalid input `--initial`: {path} has no state of vessel '{name}' "
+                                   f"({name}.area, {name}.flux) -- it is not of this model")
+        init[name] = (data[f"{name}.area"], data[f"{name}.flux"])
+    return init
+
+
+def _periodic_rows(res) -> List[Dict[str, Any]]:
+    rows = []
+    for name, r in res.report.items():
+        row = {"vessel": name}
+        row.update({k: v for k, v in r.items() if k != "history"})
+        row["history_dp_max_mmhg"] = r["history"]["dp_max_mmhg"]
+        rows.append(row)
+    return rows
+
+
 def cmd_run_network(args: argparse.Namespace) -> int:
-    """``tg1d run MODEL.yaml``: an openBF network, simulated; per-vessel results and a figure."""
+    """``tg1d run MODEL.yaml``: an openBF network, simulated (or run to its periodic state with
+    ``--periodic``); per-vessel results and a figure."""
     t0 = time.perf_counter()
     out = Path(args.out) if args.out else Path("tg1d-run-out")
     if out.exists() and not out.is_dir():
         raise _tg1d.InputError(f"invalid input `--out`: {out} exists and is not a directory")
-    problem = _tg1d.load_openbf(args.config, dt=args.dt, n_cycles=args.cycles)
+    if args.periodic and args.cycles is not None:
+        raise _tg1d.InputError("invalid input `--cycles`: --periodic runs as many cycles as the periodic "
+                               "state needs -- give --max-cycles instead")
+    problem = _tg1d.load_openbf(args.config, dt=args.dt, n_cycles=1 if args.periodic else args.cycles)
     net = problem.network
+    if args.initial:
+        problem = _tg1d.Problem(net, dt=problem.dt, n_steps=problem.n_steps,
+                                initial=_initial_from(args.initial, net))
     sites = args.sites.split(",") if args.sites else net.names[: min(8, len(net))]
     for s in sites:
         if s not in net.names:
             raise _tg1d.InputError(f"invalid input `--sites`: '{s}' is no vessel of the model")
-    every = args.every if args.every else max(1, problem.n_steps // 2000)
     _say(f"{args.config}: {len(net)} vessels, {len(net.junctions)} junctions, dt = {problem.dt:.3e} s, "
-         f"{problem.n_steps} steps ({problem.t_end:.3f} s)")
+         + (f"{problem.n_steps} steps per cycle, to the periodic state" if args.periodic
+            else f"{problem.n_steps} steps ({problem.t_end:.3f} s)"))
     out.mkdir(parents=True, exist_ok=True)
-    sim = problem.simulate(every=every)
+    res = None
+    if args.periodic:
+        res = problem.periodic(tol_mmhg=args.tol_mmhg, rtol=args.rtol, max_cycles=args.max_cycles,
+                               every=args.every, progress=True)
+        sim = res.simulation
+    else:
+        every = args.every if args.every else max(1, problem.n_steps // 2000)
+        sim = problem.simulate(every=every)
     arrays = {"t": sim.t}
     for name in net.names:
         v = sim[name]
@@ -139,6 +183,21 @@ def cmd_run_network(args: argparse.Namespace) -> int:
     outputs.append(str(p))
     summary: Dict[str, Any] = {"model": str(args.config), "vessels": net.names, "dt": problem.dt,
                                "n_steps": problem.n_steps, "outputs": outputs}
+    if res is not None:
+        p = out / "periodic_state.npz"
+        state = {}
+        for name, (a, q) in res.initial.items():
+            state[f"{name}.area"] = a
+            state[f"{name}.flux"] = q
+        np.savez(p, **state)
+        outputs.append(str(p))
+        summary["periodic"] = {
+            "converged": res.converged, "status": res.status, "cycles": res.cycles,
+            "message": res.message, "tol_mmhg": res.tol_mmhg, "rtol": res.rtol,
+            "period": res.period, "steps_per_cycle": res.steps_per_cycle, "every": res.every,
+            "seconds": res.seconds, "cycle_seconds": res.cycle_seconds,
+            "limiting": res.limiting, "slowest": res.slowest, "vessels": _periodic_rows(res),
+        }
     from . import plots
 
     if plots.available():
@@ -150,9 +209,14 @@ def cmd_run_network(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(_jsonable(summary)))
     else:
+        if res is not None:
+            print(res.table(limit=20), end="")
         for o in outputs:
             print(f"wrote {o}")
     _say(f"done in {time.perf_counter() - t0:.1f} s")
+    if res is not None and not res.converged:
+        _say(f"no periodic state: {res.message}")
+        return 3
     return 0
 
 
@@ -162,6 +226,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if str(args.config).endswith((".yaml", ".yml")):
         return cmd_run_network(args)
+    for flag, given in (("--periodic", args.periodic), ("--initial", args.initial)):
+        if given:
+            raise _tg1d.InputError(f"invalid input `{flag}`: is for openBF models (.yaml / .yml)")
     t0 = time.perf_counter()
     cfg = cfgmod.load(args.config)
     out = Path(args.out) if args.out else cfg.out_dir
@@ -250,8 +317,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("config", help="the TOML file (see tg1d/examples/spec7.toml), or an openBF model (.yaml / .yml)")
     r.add_argument("--dt", type=float, default=None, help="openBF models: time step (default: stable, from the CFL limit)")
     r.add_argument("--cycles", type=int, default=None, help="openBF models: cardiac cycles (default: the file's)")
-    r.add_argument("--every", type=int, default=None, help="openBF models: keep every k-th step (default: about 2000 kept)")
+    r.add_argument("--every", type=int, default=None, help="openBF models: keep every k-th step (default: about 2000 kept; with --periodic about 100 per cycle)")
     r.add_argument("--sites", default=None, help="openBF models: vessels to plot, comma separated (default: the first 8)")
+    r.add_argument("--periodic", action="store_true",
+                   help="openBF models: run cycle after cycle to the periodic state (a progress line per cycle; "
+                        "exit status 3 if --max-cycles comes first); writes periodic_state.npz")
+    r.add_argument("--tol-mmhg", type=float, default=1.0,
+                   help="--periodic: max |P_k - P_k-1| over the cycle at every vessel, mmHg (default 1)")
+    r.add_argument("--rtol", type=float, default=None,
+                   help="--periodic: also the relative change of the state at the cycle's start (default: off)")
+    r.add_argument("--max-cycles", type=int, default=50, help="--periodic: at most this many cycles (default 50)")
+    r.add_argument("--initial", default=None,
+                   help="openBF models: start from a periodic_state.npz a --periodic run wrote")
     r.add_argument("--json", action="store_true", help="print one JSON summary")
     r.add_argument("--out", default=None, help="output directory (default: [output] dir of the config)")
     r.set_defaults(func=cmd_run)

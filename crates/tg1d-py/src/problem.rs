@@ -379,12 +379,20 @@ impl PyProblem {
     /// state, for `initial=`), `.problem` (one cycle from it), `.simulation` (the last cycle),
     /// `.report` and `.table()` (per vessel: the change, where, how fast it contracts).
     ///
-    /// >>> res = problem.periodic(tol_mmhg=1.0, max_cycles=30)
-    /// >>> res.converged, res.cycles
-    /// (True, 7)
-    /// >>> print(res.table(limit=5))
-    /// >>> p2 = tg1d.Problem(problem.network, dt=problem.dt, n_steps=res.steps_per_cycle,
-    /// ...                   initial=res.initial)
+    /// >>> from tg1d.examples.bifurcation import bifurcation
+    /// >>> problem = bifurcation()               # three vessels, RCR outlets, from rest
+    /// >>> res = problem.periodic(tol_mmhg=0.5)
+    /// >>> res.converged, res.cycles, res.slowest
+    /// (True, 9, 'c1')
+    /// >>> print(res.table(limit=1), end="")     # doctest: +ELLIPSIS
+    /// periodic after 9 cycles (max |dP| < 0.5 mmHg); the last vessel to get there: 'c1' ...
+    /// vessel  max|dP| mmHg    at z cm    at t s  rms mid mmHg  rel change     x tol  met at    rate  to go
+    /// c1            0.4265      2.000    0.0000        0.3154    3.460e-4     0.853       9   0.509      0
+    /// ... 2 more vessels
+    /// >>> again = tg1d.Problem(problem.network, dt=problem.dt, n_steps=res.steps_per_cycle,
+    /// ...                      initial=res.initial)
+    /// >>> again == res.problem
+    /// True
     #[pyo3(
         signature = (**options),
         text_signature = "($self, *, tol_mmhg=1.0, rtol=None, max_cycles=50, every=None, progress=False, callback=None, require_converged=False)"
