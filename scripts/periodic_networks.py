@@ -8,8 +8,8 @@ Usage:
                                         [--data /work/shared/reference-data] [--out docs/figures]
 
 For each model: ``tg1d.load_openbf`` (openBF's meshes, a stable dt), ``Problem.periodic``
-(``tol_mmhg`` on max |P_k - P_k-1| over 100 instants of the cycle and every node, a progress
-line per cycle), then one more cycle from the returned state (``res.problem``) kept finely for
+(``tol_mmhg`` on max |P_k - P_k-1| over about 100 instants of the cycle, ``every`` a multiple
+of 8 steps, and every node; a progress line per cycle), then one more cycle from the returned state (``res.problem``) kept finely for
 the figures, which also measures how far that restart moves. Writes into OUT:
 
   periodic_<model>_sites.png        P (mmHg) and Q (ml/s) at the midpoint of the sites, last cycle
@@ -64,10 +64,6 @@ def path_sites(net, k=7):
     return [path[i] for i in idx]
 
 
-def divisor_at_most(n, m):
-    return max(d for d in range(1, m + 1) if n % d == 0)
-
-
 def run(name, data_dir, out, tol):
     rel, title, sites = MODELS[name]
     path = Path(data_dir) / rel
@@ -77,12 +73,15 @@ def run(name, data_dir, out, tol):
     sites = sites or path_sites(net)
     print(f"{name}: {len(net)} vessels, {nodes} nodes, dt = {problem.dt:.4e} s, "
           f"{problem.n_steps} steps per cycle", file=sys.stderr, flush=True)
+    # about 100 instants per cycle (as the default), a multiple of 8 so that the extra cycle
+    # below can be kept 8 times finer with the compared instants among its own
+    every = max(8, round(problem.n_steps / 100 / 8) * 8)
     w0, c0 = time.perf_counter(), time.process_time()
-    res = problem.periodic(tol_mmhg=tol, max_cycles=60, progress=True)
+    res = problem.periodic(tol_mmhg=tol, max_cycles=60, every=every, progress=True)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     print(res.table(limit=12), file=sys.stderr)
     # one more cycle from the returned state, kept finely (the coarse instants among them)
-    fine = res.every // divisor_at_most(res.every, 8)
+    fine = res.every // 8
     w1, c1 = time.perf_counter(), time.process_time()
     nxt = res.problem.simulate(every=fine)
     extra_wall, extra_cpu = time.perf_counter() - w1, time.process_time() - c1
@@ -96,6 +95,12 @@ def run(name, data_dir, out, tol):
         d = max(np.abs(a[: rows - 1] - b[: rows - 1]).max(), np.abs(nxt[v].pressure[-1] - b[-1]).max())
         moved[v] = d / MMHG
     worst_moved = max(moved, key=moved.get)
+    # openBF's measure (RMS over the cycle of the change at each vessel's middle node): the
+    # largest over the vessels per cycle, and the cycle at which openBF's test would stop
+    rms = np.array([r["history"]["dp_rms_mid_mmhg"] for r in res.report.values()])
+    rms_max = np.nanmax(np.where(np.isnan(rms), -np.inf, rms), axis=0)
+    rms_max[0] = np.nan
+    below = [k + 1 for k in range(1, res.cycles) if rms_max[k] < tol]
     figures = plot(name, title, res, nxt, sites, out, tol)
     return {
         "model": str(path),
@@ -116,6 +121,9 @@ def run(name, data_dir, out, tol):
         "node_steps_per_cpu_second": nodes * res.steps_per_cycle * res.cycles / cpu,
         "restart": {"max_dp_mmhg": moved[worst_moved], "vessel": worst_moved,
                     "wall_seconds": extra_wall, "cpu_seconds": extra_cpu},
+        "openbf_measure_mmhg": [None if np.isnan(x) else float(x) for x in rms_max],
+        "openbf_would_stop_at": below[0] if below else None,
+        "every": res.every,
         "sites": sites,
         "figures": figures,
         "load_average": os.getloadavg(),
@@ -124,6 +132,7 @@ def run(name, data_dir, out, tol):
 
 def plot(name, title, res, sim, sites, out, tol):
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -162,6 +171,7 @@ def plot(name, title, res, sim, sites, out, tol):
                     label=f"{v} (slowest)" if hi else None)
     ax.axhline(tol, color="k", ls="--", lw=1, label=f"tolerance {tol:g} mmHg")
     ax.set_xlabel("cycle k")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_ylabel("max |P_k - P_k-1| over the cycle and the vessel (mmHg)")
     ax.set_title(f"{title}: every vessel's change per cycle", fontsize=9)
     ax.legend(fontsize=8)

@@ -161,8 +161,10 @@ pub enum Tg1dError {
     /// the run returns with `converged == false`).
     #[error(
         "no periodic state after {cycles} cycles (max_cycles): vessel '{vessel}' still changes by \
-         {change:.3e} {quantity} from one cycle to the next, above the tolerance {tol:.3e}{hint} -- \
-         raise max_cycles, loosen the tolerance, or start from a state nearer the periodic one (initial=)"
+         {} {quantity} from one cycle to the next, above the tolerance {}{hint} -- \
+         raise max_cycles, loosen the tolerance, or start from a state nearer the periodic one (initial=)",
+        num(*.change),
+        num(*.tol)
     )]
     NotPeriodic {
         /// cycles run
@@ -178,6 +180,15 @@ pub enum Tg1dError {
         /// an estimate of the cycles still needed, when the changes contract ("" otherwise)
         hint: String,
     },
+}
+
+/// A number for a message: four significant digits, plain when moderate.
+fn num(x: f64) -> String {
+    if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e5) {
+        format!("{x:.3e}")
+    } else {
+        format!("{}", (x * 1e4).round() / 1e4)
+    }
 }
 
 /// Result alias.
