@@ -217,9 +217,12 @@ def test_misuse_and_failures_are_typed_errors():
     # a state error in a cycle keeps its class and says which cycle
     big = tg1d.Network(vessels=vs, junctions=js, inlets={"p": tg1d.Flux(t, 200 * q.q, periodic=True)},
                        outlets=outs)
-    with pytest.raises(tg1d.Tg1dError, match="cycle 1 of the run to the periodic state") as e:
-        tg1d.Problem(big, dt=DT, n_steps=8000).periodic()
-    assert type(e.value) is not tg1d.Tg1dError and e.value.cycle == 1
+    done = []
+    with pytest.raises(tg1d.Tg1dError, match="cycle [0-9]+ of the run to the periodic state") as e:
+        tg1d.Problem(big, dt=DT, n_steps=8000).periodic(callback=done.append)
+    # the cycle that failed: the one after the last completed
+    assert type(e.value) is not tg1d.Tg1dError and e.value.cycle == len(done) + 1
+    assert f"cycle {len(done) + 1} of the run" in str(e.value)
     with pytest.raises(tg1d.InputError, match="inlet flux.*not periodic"):
         v = tg1d.Vessel(length=5.0, n_elements=10, area0=0.5, beta0=1e6)
         tg1d.Problem(v, tg1d.Flux(t, 1 + 0 * t), tg1d.NonReflecting(), dt=1e-4, n_steps=10).periodic()

@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use tg1d_core::adjoint::{
     gradient, gradient_network, misfit_network, tangent_network, InputVector,
 };
-use tg1d_core::forward::net::simulate_network;
+use tg1d_core::forward::net::{simulate_net_setup, simulate_network};
 use tg1d_core::forward::simulate;
 use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, NetworkSpec};
@@ -656,6 +656,16 @@ fn a_junction_that_cannot_converge_is_a_typed_error_naming_it() {
 /// A random tree of up to 20 vessels: each new vessel starts at the end of a random earlier one
 /// that has fewer than three children; random conditions at the free ends; random parameters.
 fn random_network(seed: u64, n: usize, dt: f64) -> std::result::Result<NetProblem, Tg1dError> {
+    random_network_with(seed, n, dt, None)
+}
+
+/// [`random_network`], every vessel with `beta1` if given.
+fn random_network_with(
+    seed: u64,
+    n: usize,
+    dt: f64,
+    beta1_all: Option<f64>,
+) -> std::result::Result<NetProblem, Tg1dError> {
     let mut rng = Rng::new(seed);
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
     for v in 1..n {
@@ -675,6 +685,7 @@ fn random_network(seed: u64, n: usize, dt: f64) -> std::result::Result<NetProble
             } else {
                 0.4 + 0.3 * rng.uniform()
             };
+            let beta1 = beta1_all.unwrap_or(beta1);
             (
                 names[v].clone(),
                 tapered(
@@ -758,9 +769,84 @@ proptest! {
     }
 }
 
+/// Leaving a vessel's beta1 adjoint out changes no other entry of the gradient (bitwise) and
+/// marks its beta1 entry NaN; asked for, it is the full gradient's.
+#[test]
+fn the_beta1_adjoint_left_out_changes_nothing_else() {
+    use tg1d_core::adjoint::gradient_network_beta1;
+    let p = network(Topo::Bif, JunctionPressure::Total, 0.6, 300, false);
+    let o = net_obs(&p);
+    let (m, g, _) = gradient_network(&p, &refs(&o), None).unwrap();
+    let mask = [true, false, false];
+    let (m2, g2, _) = gradient_network_beta1(&p, &refs(&o), None, &mask).unwrap();
+    assert_eq!(m.j.to_bits(), m2.j.to_bits());
+    for v in 0..3 {
+        assert!(g[v].beta1.is_finite() && g[v].beta1 != 0.0);
+        if mask[v] {
+            assert_eq!(g2[v].beta1.to_bits(), g[v].beta1.to_bits());
+        } else {
+            assert!(g2[v].beta1.is_nan());
+        }
+        let (mut a, mut b) = (g[v].clone(), g2[v].clone());
+        a.beta1 = 0.0;
+        b.beta1 = 0.0;
+        assert_eq!(grad_bits(&a), grad_bits(&b), "vessel {v}");
+    }
+    assert!(gradient_network_beta1(&p, &refs(&o), None, &[true]).is_err());
+}
+
+/// A trajectory's bits, or the error's text.
+fn run_bits(s: tg1d_core::forward::net::NetSetup) -> std::result::Result<Vec<u64>, String> {
+    let tr = simulate_net_setup(&s, 7).map_err(|e| e.to_string())?;
+    Ok(tr
+        .area
+        .iter()
+        .chain(&tr.flux)
+        .flat_map(|x| x.iter().map(|y| y.to_bits()))
+        .collect())
+}
+
+/// The fused passes (one kernel pass and one assembly over every node of a network whose
+/// vessels share alpha, K_R, beta1) give bitwise the vessel-by-vessel result, on every topology,
+/// both junction pressures, beta1 = 1/2 (square root) and 0.6 (general power).
+#[test]
+fn fused_passes_are_the_vessel_by_vessel_step_bitwise() {
+    use tg1d_core::forward::net::NetSetup;
+    for topo in [Topo::Two, Topo::Bif, Topo::Trif, Topo::Merge] {
+        for pressure in [JunctionPressure::Total, JunctionPressure::Static] {
+            for beta1 in [0.5, 0.6] {
+                let p = network(topo, pressure, beta1, 300, false);
+                let s = NetSetup::new(&p).unwrap();
+                assert!(s.fused(), "{topo:?}: the vessels share their scalars");
+                let fused = run_bits(s.clone()).unwrap();
+                let plain = run_bits(s.without_fused_passes()).unwrap();
+                assert!(fused == plain, "{topo:?} {pressure:?} beta1 {beta1}");
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    /// Random networks with a common beta1, time steps on both sides of the CFL limit: the fused
+    /// and the vessel-by-vessel steps give the same bits, or the same error.
+    #[test]
+    fn fused_passes_agree_on_random_networks(seed in 0u64..1_000_000, n in 2usize..=20, dt_exp in -6.0f64..-3.5) {
+        use tg1d_core::forward::net::NetSetup;
+        let dt = 10f64.powf(dt_exp);
+        if let Ok(p) = random_network_with(seed, n, dt, Some(0.5)) {
+            if let Ok(s) = NetSetup::new(&p) {
+                prop_assert!(s.fused());
+                prop_assert_eq!(run_bits(s.clone()), run_bits(s.without_fused_passes()));
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // network parameters: "<vessel>.<name>" and shared factors
 
+use tg1d_core::optim::batch::NetBatchItem;
 use tg1d_core::params::{NetParam, NetParamSet};
 
 fn param_set(p: &NetProblem) -> NetParamSet {
@@ -1113,4 +1199,114 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
         vec!["parent stiffness", "children stiffness", "c2.rt"]
     );
     assert!(res.nfev >= res.njev && res.history.len() == res.nit as usize + 1);
+}
+
+/// Flux at four sections of every vessel, every 20 steps: `truth`'s own model values.
+fn twin_data(truth: &NetProblem) -> Vec<(usize, Observations)> {
+    use tg1d_core::adjoint::GradientRun;
+    let template = net_obs(truth);
+    let o = refs(&template);
+    let mut run = GradientRun::new_network(truth, &o, None).unwrap();
+    run.forward().unwrap();
+    template
+        .iter()
+        .zip(run.model_values_all())
+        .map(|((v, t), (_, mq))| {
+            let obs = Observations::new(
+                t.z.clone(),
+                t.t.clone(),
+                vec![f64::NAN; mq.len()],
+                mq.to_vec(),
+                vec![1.0],
+                vec![1.0],
+            );
+            (*v, obs.unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn a_network_batch_is_bitwise_the_estimations_one_by_one_whatever_the_threads() {
+    use tg1d_core::optim::batch::{estimate_jobs, estimate_network_batch, Job, JobResult};
+    use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
+    let mut items = Vec::new();
+    for (k, topo) in [Topo::Bif, Topo::Two, Topo::Merge, Topo::Bif]
+        .into_iter()
+        .enumerate()
+    {
+        let p = network(topo, JunctionPressure::Total, 0.5, 300, false);
+        let net = &p.network;
+        let last = net.name(net.len() - 1).to_string();
+        let params = vec![
+            NetParam::factor(net, "stiffness", &[&format!("{}.beta0", net.name(0))]).unwrap(),
+            NetParam::parse(net, &format!("{last}.friction")).unwrap(),
+        ];
+        let truth = NetParamSet::new(&p, &params)
+            .unwrap()
+            .apply(&p, &[1.0 + 0.05 * k as f64, 1.2])
+            .unwrap();
+        let bounds: Vec<NetBounds> = params
+            .iter()
+            .zip([(0.5, 2.0), (0.1, 5.0)])
+            .map(|(q, (lo, hi))| NetBounds {
+                param: q.clone(),
+                lo: vec![lo],
+                hi: vec![hi],
+            })
+            .collect();
+        items.push(NetBatchItem {
+            obs: twin_data(&truth),
+            problem: p,
+            bounds,
+            x0: None,
+        });
+    }
+    // an item that fails (lo > hi) fails alone, at its place
+    let mut bad = items[1].clone();
+    bad.bounds[1].lo = vec![6.0];
+    items.insert(2, bad);
+    let opts = EstimateOptions {
+        max_iter: 8,
+        ..EstimateOptions::default()
+    };
+    let one_by_one: Vec<_> = items
+        .iter()
+        .map(|it| estimate_network(&it.problem, &it.obs_refs(), &it.bounds, None, &opts, None))
+        .collect();
+    let serial = estimate_network_batch(&items, &opts, Some(1)).unwrap();
+    let parallel = estimate_network_batch(&items, &opts, Some(2)).unwrap();
+    let mixed = estimate_jobs(
+        &items.iter().cloned().map(Job::Network).collect::<Vec<_>>(),
+        &|_| &opts,
+        None,
+    )
+    .unwrap();
+    assert_eq!(serial.len(), 5);
+    for (k, one) in one_by_one.iter().enumerate() {
+        let m = match &mixed[k] {
+            Ok(JobResult::Network(r)) => Ok(r),
+            Ok(JobResult::Single(_)) => panic!("item {k}: a single-vessel result"),
+            Err(e) => Err(e),
+        };
+        let runs = [serial[k].as_ref(), parallel[k].as_ref(), m];
+        match one {
+            Err(e) => {
+                assert_eq!(k, 2);
+                assert!(e.to_string().contains("lo = 6"), "{e}");
+                for r in runs {
+                    assert_eq!(r.unwrap_err().to_string(), e.to_string());
+                }
+            }
+            Ok(one) => {
+                assert!(one.nit > 0 && one.fun < one.history[0], "item {k}");
+                for r in runs {
+                    let r = r.unwrap();
+                    assert_eq!(bits(&r.x), bits(&one.x), "item {k}");
+                    assert_eq!(bits(&r.jac), bits(&one.jac), "item {k}");
+                    assert_eq!(bits(&r.history), bits(&one.history), "item {k}");
+                    assert_eq!((r.nit, r.nfev, r.njev), (one.nit, one.nfev, one.njev));
+                }
+            }
+        }
+    }
 }

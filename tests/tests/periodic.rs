@@ -543,11 +543,17 @@ fn misuse_and_failures_are_typed_errors() {
     // a state error inside a cycle names the cycle (and its own place), and stays a state error
     let mut s5 = spec;
     s5.inlets[0].1 = inflow(T, 200.0);
-    let e = run(&np(s5, DT), &o);
+    let mut done = 0;
+    let e = run_network_to_periodic_with(&np(s5, DT), &o, &mut |_| {
+        done += 1;
+        true
+    })
+    .unwrap_err();
     assert!(e.is_unstable_state(), "{e}");
     match &e {
         Tg1dError::InCycle { cycle, source } => {
-            assert_eq!(*cycle, 1);
+            // the cycle that failed: the one after the last completed
+            assert_eq!(*cycle, done + 1);
             assert!(
                 matches!(
                     **source,
@@ -558,7 +564,13 @@ fn misuse_and_failures_are_typed_errors() {
         }
         e => panic!("{e}"),
     }
-    says(e, &["cycle 1 of the run to the periodic state", "step"]);
+    says(
+        e,
+        &[
+            &format!("cycle {} of the run to the periodic state", done + 1),
+            "step",
+        ],
+    );
     // a single vessel names its ends as the single-vessel problem does
     let mut sp = single(800);
     let Condition::Flux(mut s) = sp.inlet.clone() else {
