@@ -88,6 +88,12 @@ fn main() {
         reps,
         true,
     );
+    ratio(
+        "one vessel of 259 nodes (all but beta1)",
+        &net_single(258, steps),
+        reps,
+        false,
+    );
 }
 
 /// Gradient / forward; `beta1`: with the beta1 adjoints (a logarithm per node and step).

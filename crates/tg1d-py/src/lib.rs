@@ -34,7 +34,10 @@ use tg1d_studies::study as core_study;
 use vessel::{PyVessel, DEFAULT_FRICTION};
 
 /// The extension module: classes, functions, constants and the exception hierarchy.
-#[pymodule]
+// The module declares that it relies on the GIL: its classes are frozen and its work runs with
+// the GIL released, but it has not been tested on a free-threaded interpreter, which therefore
+// re-enables the GIL on import (with a warning) instead of trusting an untested claim.
+#[pymodule(gil_used = true)]
 fn _tg1d(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     register(m)?;
