@@ -139,6 +139,25 @@ pub enum Tg1dError {
         /// what failed
         reason: String,
     },
+    /// The caller's [`crate::interrupt::Interrupt`] hook asked the run to stop (Ctrl-C in
+    /// Python, where it raises `KeyboardInterrupt`).
+    #[error("interrupted: the caller asked the run to stop")]
+    Interrupted,
+    /// A large buffer (a trajectory, the snapshots of a gradient) could not be allocated.
+    #[error(
+        "out of memory: {what} needs {bytes} bytes ({gib:.2} GiB), which the system refused -- \
+         {fix}"
+    )]
+    OutOfMemory {
+        /// what was being allocated
+        what: String,
+        /// how many bytes were asked for
+        bytes: usize,
+        /// the same in GiB (for the message)
+        gib: f64,
+        /// what to change
+        fix: String,
+    },
     /// An error inside one vessel of a network.
     #[error("vessel '{vessel}': {source}")]
     InVessel {
@@ -166,6 +185,16 @@ impl Tg1dError {
         Tg1dError::Data {
             name: name.into(),
             reason: reason.into(),
+        }
+    }
+
+    /// Shorthand for a [`Tg1dError::OutOfMemory`] error.
+    pub fn out_of_memory(what: impl Into<String>, bytes: usize, fix: impl Into<String>) -> Self {
+        Tg1dError::OutOfMemory {
+            what: what.into(),
+            bytes,
+            gib: bytes as f64 / (1u64 << 30) as f64,
+            fix: fix.into(),
         }
     }
 

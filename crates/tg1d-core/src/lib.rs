@@ -57,6 +57,7 @@ pub mod error;
 pub mod forward;
 pub mod history;
 pub mod identify;
+pub mod interrupt;
 pub mod mesh;
 pub mod model;
 pub mod network;

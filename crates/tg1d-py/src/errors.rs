@@ -96,6 +96,10 @@ pub enum Kind {
     Junction,
     /// `tg1d.Tg1dError` (a variant added to the core after this binding)
     Other,
+    /// Python's `KeyboardInterrupt` (the run was stopped by Ctrl-C: the core's `Interrupted`)
+    Interrupted,
+    /// Python's `MemoryError` (a large buffer could not be allocated: `OutOfMemory`)
+    Memory,
 }
 
 impl Kind {
@@ -112,6 +116,8 @@ impl Kind {
             Kind::Estimation => "EstimationError",
             Kind::Junction => "JunctionError",
             Kind::Other => "Tg1dError",
+            Kind::Interrupted => "KeyboardInterrupt",
+            Kind::Memory => "MemoryError",
         }
     }
 
@@ -128,6 +134,8 @@ impl Kind {
             Kind::Estimation => py.get_type::<EstimationError>(),
             Kind::Junction => py.get_type::<JunctionError>(),
             Kind::Other => py.get_type::<Tg1dError>(),
+            Kind::Interrupted => py.get_type::<pyo3::exceptions::PyKeyboardInterrupt>(),
+            Kind::Memory => py.get_type::<pyo3::exceptions::PyMemoryError>(),
         }
     }
 }
@@ -144,6 +152,8 @@ pub fn kind(e: &CoreError) -> Kind {
         CoreError::WallLaw { .. } => Kind::WallLaw,
         CoreError::Estimation(_) => Kind::Estimation,
         CoreError::Junction { .. } => Kind::Junction,
+        CoreError::Interrupted => Kind::Interrupted,
+        CoreError::OutOfMemory { .. } => Kind::Memory,
         // an error inside one vessel of a network: the class of the error itself
         CoreError::InVessel { source, .. } => kind(source),
         // the core enum is #[non_exhaustive]
@@ -251,6 +261,9 @@ pub fn attributes(e: &CoreError) -> Vec<(&'static str, Attr)> {
             ("iterations", Int(*iterations)),
             ("residual", Float(*residual)),
         ],
+        CoreError::OutOfMemory { what, bytes, .. } => {
+            vec![("what", Str(what.clone())), ("bytes", Int(*bytes))]
+        }
         CoreError::InVessel { vessel, source } => {
             let mut a = attributes(source);
             a.push(("vessel", Str(vessel.clone())));
@@ -286,6 +299,8 @@ pub fn to_pyerr_at(e: CoreError, prefix: Option<&str>) -> PyErr {
             Kind::Estimation => EstimationError::new_err(msg),
             Kind::Junction => JunctionError::new_err(msg),
             Kind::Other => Tg1dError::new_err(msg),
+            Kind::Interrupted => pyo3::exceptions::PyKeyboardInterrupt::new_err(msg),
+            Kind::Memory => pyo3::exceptions::PyMemoryError::new_err(msg),
         };
         let value = err.value(py);
         for (name, a) in attributes(&e) {
@@ -363,7 +378,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// Every kind, for registration and tests.
+/// Every kind of tg1d's own classes, for registration and tests (`Interrupted` and `Memory`
+/// raise Python's built-in `KeyboardInterrupt` and `MemoryError`).
 pub const ALL_KINDS: [Kind; 10] = [
     Kind::Input,
     Kind::Data,
@@ -531,6 +547,22 @@ mod tests {
                 err.value(py).to_string(),
                 "invalid input `area`: has shape (2,)"
             );
+        });
+    }
+
+    #[test]
+    fn interrupts_and_memory_errors_raise_the_builtin_classes() {
+        assert_eq!(kind(&CoreError::Interrupted), Kind::Interrupted);
+        let e = CoreError::out_of_memory("a trajectory", 1 << 31, "keep fewer steps");
+        assert_eq!(kind(&e), Kind::Memory);
+        assert!(attributes(&e).contains(&("bytes", Attr::Int(1 << 31))));
+        Python::initialize();
+        Python::attach(|py| {
+            let err = to_pyerr(CoreError::Interrupted);
+            assert!(err.is_instance_of::<pyo3::exceptions::PyKeyboardInterrupt>(py));
+            let err = to_pyerr(e);
+            assert!(err.is_instance_of::<pyo3::exceptions::PyMemoryError>(py));
+            assert!(!err.is_instance_of::<Tg1dError>(py));
         });
     }
 

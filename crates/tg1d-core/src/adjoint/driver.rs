@@ -8,6 +8,7 @@ use crate::error::{Result, Tg1dError};
 use crate::forward::net::{net_step, NetSetup, NetWorkspace};
 use crate::history::pages::PageBuf;
 use crate::history::{revolve, slots_for_state_bytes, Action, Schedule};
+use crate::interrupt::Ticker;
 use crate::mesh::Mesh;
 use crate::model::Problem;
 use crate::network::NetProblem;
@@ -48,6 +49,8 @@ pub struct GradientRun {
     ops: Vec<(usize, ObsOperator)>,
     schedule: Schedule,
     split: usize,
+    /// checks the caller's interrupt hook every few thousand node-steps
+    ticker: Ticker,
     /// the snapshots, slot k at `[w k, w (k + 1))` with `w` the state length, one allocation
     /// (grown as slots are first filled, in slot order)
     slots: PageBuf,
@@ -237,6 +240,7 @@ impl GradientRun {
             .position(|a| matches!(a, Action::Reverse { .. }))
             .unwrap_or(schedule.actions.len());
         let len = setup.state_len();
+        let ticker = Ticker::new(setup.n_nodes());
         Ok(GradientRun {
             slots: PageBuf::zeros(0),
             stream: false,
@@ -255,6 +259,7 @@ impl GradientRun {
             ops,
             schedule,
             split,
+            ticker,
         })
     }
 
@@ -363,6 +368,7 @@ impl GradientRun {
 
     fn advance(&mut self, from: usize, to: usize, observe: bool) -> Result<()> {
         for k in from..to {
+            self.ticker.tick()?;
             self.step_once(k, None, observe)?;
         }
         Ok(())
@@ -394,6 +400,7 @@ impl GradientRun {
                             if step == to && self.cur != Some(slot) && !self.stream =>
                         {
                             self.advance(from, to - 1, true)?;
+                            self.ticker.tick()?;
                             self.step_once(to - 1, Some(slot), true)?;
                             idx += 1;
                         }
@@ -474,6 +481,7 @@ impl GradientRun {
             match act {
                 Action::Advance { from, to } => self.advance(from, to, false)?,
                 Action::Reverse { step: k } => {
+                    self.ticker.tick()?;
                     // the state restored two reversals ahead (full history alternates Restore
                     // and Reverse), else the next one, on its way to the caches while this one
                     // runs (see prefetch)
@@ -627,7 +635,9 @@ fn net_misfit(s: &NetSetup, obs: &[(usize, &Observations)]) -> Result<Misfit> {
     let mut un = AVec::zeros(s.state_len());
     let mut nw = NetWorkspace::new(s);
     GradientRun::observe(&mut ops, s, 0, &u);
+    let mut ticker = Ticker::new(s.n_nodes());
     for k in 0..s.n_steps {
+        ticker.tick()?;
         net_step(s, &mut nw, k, &u, &mut un)?;
         std::mem::swap(&mut u, &mut un);
         if ops.iter().any(|(_, op)| op.touches(k + 1)) {

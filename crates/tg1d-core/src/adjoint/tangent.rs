@@ -558,7 +558,9 @@ fn run_tangent(
         }
     };
     observe(0, &u, &du, &mut ops, &mut tans);
+    let mut ticker = crate::interrupt::Ticker::new(ns.n_nodes());
     for k in 0..ns.n_steps {
+        ticker.tick()?;
         tangent_net_step(
             ns, &mut ws, &mut dws, &mut sc, &dirs, k, &u, &du, &mut un, &mut dun,
         )?;

@@ -1136,7 +1136,9 @@ pub fn simulate_setup(s: &Setup, every: usize) -> Result<Trajectory> {
         tr.flux.extend_from_slice(q);
     };
     keep(0, &a, &q, &mut tr);
+    let mut ticker = crate::interrupt::Ticker::new(n);
     for k in 0..s.n_steps {
+        ticker.tick()?;
         step(s, &mut ws, k, &a, &q, &mut an, &mut qn)?;
         std::mem::swap(&mut a, &mut an);
         std::mem::swap(&mut q, &mut qn);

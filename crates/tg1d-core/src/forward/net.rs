@@ -464,7 +464,9 @@ pub fn simulate_net_setup(s: &NetSetup, every: usize) -> Result<NetTrajectory> {
         }
     };
     keep(0, &u, &mut tr);
+    let mut ticker = crate::interrupt::Ticker::new(n_tot);
     for k in 0..s.n_steps {
+        ticker.tick()?;
         net_step(s, &mut nw, k, &u, &mut un)?;
         std::mem::swap(&mut u, &mut un);
         if (k + 1) % every == 0 || k + 1 == s.n_steps {

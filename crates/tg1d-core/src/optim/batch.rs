@@ -66,7 +66,10 @@ pub fn estimate_batch_with<'a>(
     threads: Option<usize>,
 ) -> Result<Vec<Result<EstimateResult>>> {
     check_threads(threads)?;
-    let run = |(k, it): (usize, &BatchItem)| {
+    let hook = crate::interrupt::current();
+    let run = crate::interrupt::handed_on(&hook, |(k, it): (usize, &BatchItem)| {
+        // after a stop, the items not started yet do not start
+        crate::interrupt::check()?;
         estimate(
             &it.problem,
             &it.obs,
@@ -75,8 +78,8 @@ pub fn estimate_batch_with<'a>(
             opts(k),
             None,
         )
-    };
-    Ok(match threads {
+    });
+    Ok(crate::interrupt::parallel(|| match threads {
         Some(1) => match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
             Ok(pool) => pool.install(|| items.iter().enumerate().map(run).collect()),
             Err(_) => items.iter().enumerate().map(run).collect(),
@@ -86,7 +89,7 @@ pub fn estimate_batch_with<'a>(
             Err(_) => items.iter().enumerate().map(run).collect(),
         },
         None => items.par_iter().enumerate().map(run).collect(),
-    })
+    }))
 }
 
 #[cfg(test)]

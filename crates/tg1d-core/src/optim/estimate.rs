@@ -742,12 +742,26 @@ fn global_scan(obj: &Objective<'_>, points: usize) -> Result<(Vec<f64>, f64, u64
     };
     let values: Vec<Result<f64>> = {
         use rayon::prelude::*;
-        (0..total)
-            .into_par_iter()
-            .map(|idx| v.value(&prep.scaling.theta(&point(idx))))
-            .collect()
+        let hook = crate::interrupt::current();
+        crate::interrupt::parallel(|| {
+            (0..total)
+                .into_par_iter()
+                .map(crate::interrupt::handed_on(&hook, |idx| {
+                    crate::interrupt::check()?;
+                    v.value(&prep.scaling.theta(&point(idx)))
+                }))
+                .collect()
+        })
     };
     obj.runs.fetch_add(total as u64, Ordering::Relaxed);
+    // a stop asked for during the scan ends the estimation (its other failures only drop
+    // their points)
+    if let Some(Err(e)) = values
+        .iter()
+        .find(|v| matches!(v, Err(Tg1dError::Interrupted)))
+    {
+        return Err(e.clone());
+    }
     let mut best: (f64, Option<usize>) = (f64::INFINITY, None);
     if let Ok(f) = &f0 {
         best.0 = *f;

@@ -665,6 +665,13 @@ impl ProjectedLbfgs {
                     a *= 0.5;
                 }
                 Err(e) => {
+                    // a stop the caller asked for is no region to backtrack from
+                    if matches!(
+                        e.downcast_ref::<crate::Tg1dError>(),
+                        Some(crate::Tg1dError::Interrupted)
+                    ) {
+                        return Err(e);
+                    }
                     out.failed_evals += 1;
                     out.last_error = Some(e.to_string());
                     a *= 0.5;
