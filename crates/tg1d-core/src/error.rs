@@ -144,10 +144,7 @@ pub enum Tg1dError {
     #[error("interrupted: the caller asked the run to stop")]
     Interrupted,
     /// A large buffer (a trajectory, the snapshots of a gradient) could not be allocated.
-    #[error(
-        "out of memory: {what} needs {bytes} bytes ({gib:.2} GiB), which the system refused -- \
-         {fix}"
-    )]
+    #[error("out of memory: {what} ({bytes} bytes, {gib:.2} GiB) could not be allocated -- {fix}")]
     OutOfMemory {
         /// what was being allocated
         what: String,
@@ -170,6 +167,17 @@ pub enum Tg1dError {
 
 /// Result alias.
 pub type Result<T> = std::result::Result<T, Tg1dError>;
+
+/// An empty vector with room for `n` values, or [`Tg1dError::OutOfMemory`] naming `what` and
+/// `fix` when the system refuses the memory (instead of Rust's abort on allocation failure):
+/// for the buffers whose size the caller chooses (trajectories, snapshots, their pressures).
+pub fn try_vec<T>(n: usize, what: &str, fix: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| {
+        Tg1dError::out_of_memory(what, n.saturating_mul(std::mem::size_of::<T>()), fix)
+    })?;
+    Ok(v)
+}
 
 impl Tg1dError {
     /// Shorthand for an [`Tg1dError::Input`] error.

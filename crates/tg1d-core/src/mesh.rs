@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 /// The largest number of elements of a mesh.
 pub const MAX_ELEMENTS: usize = 10_000_000;
 
+/// The fewest elements a mesh has (one interior node).
+pub const MIN_ELEMENTS: usize = 2;
+
 /// Nodes `z_0 < z_1 < ... < z_N` (N elements, N + 1 nodes).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Mesh {
@@ -28,11 +31,11 @@ impl Mesh {
                 format!("must be finite (got {start})"),
             ));
         }
-        if n_elements < 2 {
+        if n_elements < MIN_ELEMENTS {
             return Err(Tg1dError::input(
                 "n_elements",
                 format!(
-                    "the scheme needs at least 2 elements (one interior node); got {n_elements}"
+                    "the scheme needs at least {MIN_ELEMENTS} elements (one interior node); got {n_elements}"
                 ),
             ));
         }

@@ -186,16 +186,31 @@ impl Vessel {
     }
 
     /// The pressure of every row of `area` (row-major, rows of one value per node), in one
-    /// vector of the same shape: bitwise [`Vessel::pressure`] of each row.
-    pub fn pressure_rows(&self, area: &[f64]) -> Vec<f64> {
-        let mut out = Vec::with_capacity(area.len());
+    /// vector of the same shape: bitwise [`Vessel::pressure`] of each row. Every area must be
+    /// finite and > 0 (the wall law's domain): else an `Input` error on `area` naming the
+    /// first bad entry.
+    pub fn pressure_rows(&self, area: &[f64]) -> Result<Vec<f64>> {
+        if let Some(k) = area.iter().position(|a| !(a.is_finite() && *a > 0.0)) {
+            return Err(Tg1dError::input(
+                "area",
+                format!(
+                    "must be finite and > 0 at every entry (the wall law psi(A) is defined for A > 0); entry {k} is {}",
+                    area[k]
+                ),
+            ));
+        }
+        let mut out = crate::error::try_vec(
+            area.len(),
+            "the pressures of the trajectory",
+            crate::forward::TRAJECTORY_FIX,
+        )?;
         crate::history::pages::advise_huge_pages(&mut out);
         out.resize(area.len(), 0.0);
         let n = self.a0.len();
         for (row, o) in area.chunks(n).zip(out.chunks_mut(n)) {
             self.pressure_into(row, o);
         }
-        out
+        Ok(out)
     }
 
     /// [`Vessel::pressure`] into `out` (the power chosen once, not per node: see
@@ -455,11 +470,17 @@ impl Condition {
     }
 }
 
+/// The fewest steps a run has.
+pub const MIN_STEPS: usize = 1;
+
 /// Check `dt` and `n_steps` of a run.
 pub(crate) fn validate_time(dt: f64, n_steps: usize) -> Result<()> {
     check_positive("dt", dt)?;
-    if n_steps == 0 {
-        return Err(Tg1dError::input("n_steps", "must be at least 1"));
+    if n_steps < MIN_STEPS {
+        return Err(Tg1dError::input(
+            "n_steps",
+            format!("must be at least {MIN_STEPS}"),
+        ));
     }
     if n_steps > MAX_STEPS {
         return Err(Tg1dError::input(

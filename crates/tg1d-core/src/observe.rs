@@ -222,14 +222,24 @@ pub struct Misfit {
 }
 
 /// J, J_rel and the explained fraction from `num = sum w^2 (d - m)^2` and
-/// `denom = sum w^2 d^2` (over every observation set of a run); an error when they overflow.
+/// `denom = sum w^2 d^2` (over every observation set of a run); an error when they overflow,
+/// or when `denom` is 0 or so small that J_rel overflows (the weighted data underflow, or
+/// every measured datum is 0), each with its own message.
 pub(crate) fn misfit_from_sums(num: f64, denom: f64) -> Result<Misfit> {
     let j_rel = if denom > 0.0 { num / denom } else { f64::NAN };
-    if !num.is_finite() || !j_rel.is_finite() || !denom.is_finite() {
+    if !num.is_finite() || !denom.is_finite() {
         return Err(Tg1dError::input(
             "observations",
             format!(
                 "the misfit overflows (sum of w^2 (d - m)^2 = {num:e}, sum of w^2 d^2 = {denom:e}): weights times data are too large -- scale the weights down"
+            ),
+        ));
+    }
+    if !j_rel.is_finite() {
+        return Err(Tg1dError::input(
+            "observations",
+            format!(
+                "J_rel = sum of w^2 (d - m)^2 / sum of w^2 d^2 is undefined: sum of w^2 d^2 = {denom:e} (and sum of w^2 (d - m)^2 = {num:e}): either every measured datum is 0 or the weights are so small that w^2 d^2 underflows -- scale the weights up (only their ratios matter to the estimate), or give data that are not all 0"
             ),
         ));
     }

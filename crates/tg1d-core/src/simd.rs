@@ -142,6 +142,14 @@ impl AVec {
         AVec { buf, len: n }
     }
 
+    /// `n` zeros, or None when the system refuses the memory.
+    pub fn try_zeros(n: usize) -> Option<AVec> {
+        let mut buf = Vec::new();
+        buf.try_reserve_exact(staggered_stride(n) / 4).ok()?;
+        buf.resize(n.div_ceil(4), F64x4([0.0; 4]));
+        Some(AVec { buf, len: n })
+    }
+
     /// A copy of `x`.
     pub fn from_slice(x: &[f64]) -> AVec {
         let mut v = AVec::zeros(x.len());

@@ -1,6 +1,13 @@
-//! NumPy <-> `Vec<f64>`: inputs are copied into owned Rust values (any array-like of numbers,
-//! cast to float64), checked for shape (and, where asked, for NaN) with messages naming the
-//! argument; outputs are handed to NumPy without a copy.
+//! NumPy <-> `Vec<f64>`: inputs are copied into owned Rust values (any array-like of real
+//! numbers, cast to float64), checked for shape (and, where asked, for NaN) with messages naming
+//! the argument; outputs are handed to NumPy without a copy.
+//!
+//! What counts as numbers is decided once, in [`owned`]: what NumPy reads as bool, integer or
+//! float. Complex values, `datetime64` / `timedelta64`, strings (also `"1e5"`), and arrays of
+//! Python objects are refused with an `InputError` naming the argument, never cast (NumPy's
+//! cast would drop the imaginary part, read the raw ticks of a time, parse the text). A masked
+//! array with masked entries is refused too, except as observation data ([`Mask::Missing`]),
+//! where a masked entry is what NaN already is: not measured.
 
 use crate::errors::{input_err, Result};
 use numpy::ndarray::{Array, ArrayD, IxDyn};
@@ -30,15 +37,30 @@ fn shape_str(shape: &[usize]) -> String {
     }
 }
 
+/// What a masked array's masked entries mean.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Mask {
+    /// refused: the argument has no notion of a missing value
+    Refuse,
+    /// not measured (NaN), for observation data
+    Missing,
+}
+
 /// Any array-like of numbers as float64 values and shape; `name` is the argument in messages.
 pub fn owned(obj: &Bound<'_, PyAny>, name: &str) -> Result<Owned> {
+    owned_as(obj, name, Mask::Refuse)
+}
+
+/// [`owned`] with masked entries handled as `mask` says.
+pub fn owned_as(obj: &Bound<'_, PyAny>, name: &str, mask: Mask) -> Result<Owned> {
     if obj.is_none() {
         return Err(input_err(
             name,
             "is None -- give a number or an array of numbers",
         ));
     }
-    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj.extract().map_err(|e| {
+    let numbers = real_numbers(obj, name, mask)?;
+    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = numbers.extract().map_err(|e| {
         let ty = type_name(obj);
         input_err(
             name,
@@ -46,10 +68,99 @@ pub fn owned(obj: &Bound<'_, PyAny>, name: &str) -> Result<Owned> {
         )
     })?;
     let view = arr.as_array();
+    let mut v = Vec::new();
+    v.try_reserve_exact(view.len()).map_err(|_| {
+        tg1d_core::Tg1dError::out_of_memory(
+            format!("a copy of `{name}`"),
+            view.len().saturating_mul(8),
+            "give a smaller array or free memory",
+        )
+    })?;
+    v.extend(view.iter().copied());
     Ok(Owned {
         shape: view.shape().to_vec(),
-        v: view.iter().copied().collect(),
+        v,
     })
+}
+
+/// `obj` as a NumPy array of bool, integer or float values (masked entries as NaN where
+/// `mask` allows them), or an `InputError` naming `name` and the kind of value refused.
+fn real_numbers<'py>(obj: &Bound<'py, PyAny>, name: &str, mask: Mask) -> Result<Bound<'py, PyAny>> {
+    let np = obj.py().import("numpy")?;
+    let ma = np.getattr("ma")?;
+    let masked = ma.call_method1("isMaskedArray", (obj,))?.is_truthy()?;
+    let data = if masked {
+        ma.call_method1("getdata", (obj,))?
+    } else {
+        obj.clone()
+    };
+    let arr = np.call_method1("asarray", (data,)).map_err(|e| {
+        input_err(
+            name,
+            format!(
+                "must be a number or an array of numbers; got a {} that NumPy cannot read as an array: {e}",
+                type_name(obj)
+            ),
+        )
+    })?;
+    let dtype = arr.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    let dt = dtype.str()?.to_string();
+    let refuse = |what: &str, fix: &str| {
+        Err(input_err(
+            name,
+            format!("must be real numbers; got {what} (dtype {dt}) -- {fix}"),
+        ))
+    };
+    match kind.as_str() {
+        "b" | "i" | "u" | "f" => {}
+        "c" => {
+            return refuse(
+                "complex values",
+                "pass the real part (x.real) if that is what you mean",
+            )
+        }
+        "M" | "m" => {
+            return refuse(
+                "dates or durations",
+                "give plain numbers in the model's units (seconds: t / np.timedelta64(1, 's'))",
+            )
+        }
+        "U" | "S" => {
+            return refuse(
+                "text",
+                "convert it to numbers first (float(s), np.asarray(x, dtype=float))",
+            )
+        }
+        _ => {
+            return refuse(
+                "Python objects or records",
+                "give an array of numbers (float64)",
+            )
+        }
+    }
+    if !masked {
+        return Ok(arr);
+    }
+    let hidden = ma.call_method1("getmaskarray", (obj,))?;
+    if !hidden.call_method0("any")?.is_truthy()? {
+        return Ok(arr);
+    }
+    match mask {
+        Mask::Refuse => Err(input_err(
+            name,
+            format!(
+                "is a masked array with {} masked entries, and `{name}` has no missing values -- fill them (x.filled(value)) or give a plain array",
+                hidden.call_method0("sum")?
+            ),
+        )),
+        Mask::Missing => {
+            // a masked datum is not measured: NaN, as the core reads it
+            let filled = arr.call_method1("astype", ("float64",))?;
+            let out = np.call_method1("where", (hidden, f64::NAN, filled))?;
+            Ok(out)
+        }
+    }
 }
 
 /// A 1-D array (a list, a tuple or an ndarray of shape `(n,)`).
@@ -100,16 +211,15 @@ pub fn scalar_or_len(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> Result<Vec
     }
 }
 
-/// A 2-D array of shape `(rows, cols)` exactly.
+/// A 2-D array of shape `(rows, cols)` exactly (masked entries as `mask` says).
 pub fn grid(
     obj: &Bound<'_, PyAny>,
     name: &str,
-    rows: usize,
-    cols: usize,
-    rows_name: &str,
-    cols_name: &str,
+    (rows, cols): (usize, usize),
+    (rows_name, cols_name): (&str, &str),
+    mask: Mask,
 ) -> Result<Vec<f64>> {
-    let a = owned(obj, name)?;
+    let a = owned_as(obj, name, mask)?;
     if a.shape != [rows, cols] {
         return Err(input_err(
             name,
@@ -201,24 +311,34 @@ pub fn float_or(obj: Option<&Bound<'_, PyAny>>, name: &str, default: f64) -> Res
 
 /// A non-negative integer (Python int or an integral float such as 1e6).
 pub fn count(obj: &Bound<'_, PyAny>, name: &str) -> Result<usize> {
+    count_from(obj, name, 0)
+}
+
+/// An integer the core wants at least `min` of (its constant, e.g. `model::MIN_STEPS`): a
+/// negative one is refused here with `min` in the message, the core checks the rest (a
+/// count below `min` but not negative gets the core's own message).
+pub fn count_from(obj: &Bound<'_, PyAny>, name: &str, min: usize) -> Result<usize> {
+    let want = if min == 0 {
+        "a non-negative integer".to_string()
+    } else {
+        format!("an integer >= {min}")
+    };
     if obj.is_instance_of::<pyo3::types::PyBool>() {
         return Err(input_err(name, "must be an integer, not a bool"));
     }
     if let Ok(i) = obj.extract::<i64>() {
-        return usize::try_from(i).map_err(|_| input_err(name, format!("must be >= 0 (got {i})")));
+        return usize::try_from(i)
+            .map_err(|_| input_err(name, format!("must be {want} (got {i})")));
     }
     if let Ok(x) = obj.extract::<f64>() {
         if x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x < 9.0e15 {
             return Ok(x as usize);
         }
-        return Err(input_err(
-            name,
-            format!("must be a non-negative integer (got {x})"),
-        ));
+        return Err(input_err(name, format!("must be {want} (got {x})")));
     }
     Err(input_err(
         name,
-        format!("must be a non-negative integer; got a {}", type_name(obj)),
+        format!("must be {want}; got a {}", type_name(obj)),
     ))
 }
 

@@ -337,7 +337,7 @@ pub(crate) fn simulate(py: Python<'_>, p: &NetProblem, every: usize) -> Result<P
             let tr = simulate_network(p, every)?;
             let pr = (0..p.network.len())
                 .map(|v| p.network.vessel(v).pressure_rows(&tr.area[v]))
-                .collect();
+                .collect::<tg1d_core::Result<_>>()?;
             Ok((tr, pr))
         },
     )?;

@@ -1,6 +1,6 @@
 //! `tg1d.Observations` (the data) and `tg1d.Misfit` (docs/model.md §5).
 
-use crate::convert::{arr1, arr2, grid, same, scalar_or_grid, type_name, vec1};
+use crate::convert::{arr1, arr2, grid, same, scalar_or_grid, type_name, vec1, Mask};
 use crate::errors::{input_err, Result};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
@@ -60,7 +60,7 @@ impl PyObservations {
         }
         let data = |d: Option<&Bound<'_, PyAny>>, name: &str| -> Result<Vec<f64>> {
             match d {
-                Some(d) => grid(d, name, nt, nz, "t", "z"),
+                Some(d) => grid(d, name, (nt, nz), ("t", "z"), Mask::Missing),
                 None => Ok(vec![f64::NAN; nt * nz]),
             }
         };
@@ -76,7 +76,7 @@ impl PyObservations {
         let wq = w(weight_flux, "weight_flux")?;
         let mut inner = Observations::new(z, t, a, q, wa, wq)?;
         if let Some(p) = pressure {
-            let p = grid(p, "pressure", nt, nz, "t", "z")?;
+            let p = grid(p, "pressure", (nt, nz), ("t", "z"), Mask::Missing)?;
             let wp = w(weight_pressure, "weight_pressure")?;
             inner = inner.with_pressure(p, wp)?;
         } else if weight_pressure.is_some_and(|w| !w.is_none()) {

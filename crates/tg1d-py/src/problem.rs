@@ -3,8 +3,8 @@
 
 use crate::conditions::{condition_of, condition_to_py};
 use crate::convert::{
-    arr0, arr1, arr2, count, flag_or, float, grid, opt_count, scalar_or_len, scalar_or_nodes, text,
-    type_name, vec1,
+    arr0, arr1, arr2, count_from, flag_or, float, grid, opt_count, scalar_or_len, scalar_or_nodes,
+    text, type_name, vec1, Mask,
 };
 use crate::errors::{input_err, Result};
 use crate::gil::detached;
@@ -18,6 +18,7 @@ use pyo3::types::{PyDict, PyString, PyTuple};
 use tg1d_core::adjoint::{self, InputVector, RunStats};
 use tg1d_core::forward::{self, Trajectory};
 use tg1d_core::model::Problem;
+use tg1d_core::model::MIN_STEPS;
 use tg1d_core::network::{NetProblem, Network};
 use tg1d_core::observe::Misfit;
 use tg1d_core::params::{Param, PARAM_NAMES};
@@ -73,7 +74,7 @@ impl PySimulation {
         let zv = vec1(z, "z")?;
         let (nk, n) = (tv.len(), zv.len());
         let g = |o: &Bound<'_, PyAny>, name: &str| -> Result<Py<PyArrayDyn<f64>>> {
-            Ok(arr2(py, grid(o, name, nk, n, "t", "z")?, nk, n).unbind())
+            Ok(arr2(py, grid(o, name, (nk, n), ("t", "z"), Mask::Refuse)?, nk, n).unbind())
         };
         let steps = match steps.filter(|s| !s.is_none()) {
             Some(s) => s.clone().unbind(),
@@ -289,7 +290,7 @@ impl PyProblem {
             }
             let net = net.get().inner.clone();
             let dt = float(&need(dt, "dt")?, "dt")?;
-            let n_steps = count(&need(n_steps, "n_steps")?, "n_steps")?;
+            let n_steps = count_from(&need(n_steps, "n_steps")?, "n_steps", MIN_STEPS)?;
             let initial = match initial.filter(|i| !i.is_none()) {
                 None => None,
                 Some(i) => Some(net_initial(&net, i)?),
@@ -316,7 +317,7 @@ impl PyProblem {
             .clone();
         let inlet = condition_of(&need(inlet, "inlet")?, "inlet")?;
         let outlet = condition_of(&need(outlet, "outlet")?, "outlet")?;
-        let n_steps = count(&need(n_steps, "n_steps")?, "n_steps")?;
+        let n_steps = count_from(&need(n_steps, "n_steps")?, "n_steps", MIN_STEPS)?;
         let dt = float(&need(dt, "dt")?, "dt")?;
         let initial = match initial.filter(|i| !i.is_none()) {
             None => None,
@@ -352,7 +353,7 @@ impl PyProblem {
         };
         let (tr, pressure) = detached(py, |_| -> tg1d_core::Result<(Trajectory, Vec<f64>)> {
             let tr = forward::simulate(p, every)?;
-            let pressure = p.vessel.pressure_rows(&tr.area);
+            let pressure = p.vessel.pressure_rows(&tr.area)?;
             Ok((tr, pressure))
         })?;
         Ok(Py::new(

@@ -1,6 +1,6 @@
 //! `tg1d.Vessel`: mesh, rest area, wall law and the other constants of one vessel.
 
-use crate::convert::{arr1, count, float_or, opt_float, owned, scalar_or_nodes, shaped, vec1};
+use crate::convert::{arr1, count_from, float_or, opt_float, owned, scalar_or_nodes, shaped, vec1};
 use crate::errors::{input_err, Result};
 use crate::pickling::{json_err, restorer, revalidate_vessel};
 use numpy::PyArrayDyn;
@@ -51,7 +51,7 @@ pub(crate) fn build_mesh(
                     "is missing -- give length and n_elements (uniform mesh) or nodes=array",
                 )
             })?;
-            let ne = count(ne, "n_elements")?;
+            let ne = count_from(ne, "n_elements", tg1d_core::mesh::MIN_ELEMENTS)?;
             Ok(Mesh::uniform(start.unwrap_or(0.0), length, ne)?)
         }
     }
@@ -217,7 +217,7 @@ impl PyVessel {
                 format!("must have shape ({n},) or (k, {n}); got {:?}", a.shape),
             ));
         }
-        let p = self.inner.pressure_rows(&a.v);
+        let p = self.inner.pressure_rows(&a.v)?;
         Ok(shaped(py, p, &a.shape))
     }
 

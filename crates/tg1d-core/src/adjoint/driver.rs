@@ -295,20 +295,30 @@ impl GradientRun {
     /// The snapshot buffer, every slot the schedule uses: the thread's spare buffer when it has
     /// this size (see `history::pages`; every slot is written before it is read), fresh pages
     /// from the system otherwise.
-    fn ensure_slots(&mut self) {
+    fn ensure_slots(&mut self) -> Result<()> {
         let need = self.schedule.max_slots_used * self.work.len();
         if self.slots.len() < need {
             std::mem::replace(&mut self.slots, PageBuf::zeros(0)).give_back();
-            self.slots = PageBuf::take(need);
+            self.slots = PageBuf::try_take(need).ok_or_else(|| {
+                Tg1dError::out_of_memory(
+                    format!(
+                        "the gradient's {} snapshots of the state",
+                        self.schedule.max_slots_used
+                    ),
+                    need.saturating_mul(std::mem::size_of::<f64>()),
+                    "give a smaller memory_budget (the gradient then recomputes states instead of keeping them) or free memory",
+                )
+            })?;
             self.slots_fresh = self.slots.is_fresh();
         }
+        Ok(())
     }
 
-    fn apply_storage(&mut self, act: Action) {
+    fn apply_storage(&mut self, act: Action) -> Result<()> {
         let w = self.work.len();
         match act {
             Action::Store { slot, .. } => {
-                self.ensure_slots();
+                self.ensure_slots()?;
                 match self.cur {
                     None if self.stream => self.slots.stream_from(slot * w, &self.work),
                     None => self.slots[slot * w..(slot + 1) * w].copy_from_slice(&self.work),
@@ -320,6 +330,7 @@ impl GradientRun {
             Action::Restore { slot, .. } => self.cur = Some(slot),
             _ => {}
         }
+        Ok(())
     }
 
     /// Add the observations of state `u` (step k) to the model values.
@@ -384,7 +395,7 @@ impl GradientRun {
         self.setup.check_state(0, &self.work)?;
         GradientRun::observe(&mut self.ops, &self.setup, 0, &self.work);
         self.cur = None;
-        self.ensure_slots();
+        self.ensure_slots()?;
         let slots_used = self.schedule.max_slots_used;
         self.stream = self
             .stream_choice
@@ -407,7 +418,7 @@ impl GradientRun {
                         _ => self.advance(from, to, true)?,
                     }
                 }
-                _ => self.apply_storage(act),
+                _ => self.apply_storage(act)?,
             }
             idx += 1;
         }
@@ -518,7 +529,7 @@ impl GradientRun {
                     }
                     std::mem::swap(&mut bar, &mut bar_next);
                 }
-                _ => self.apply_storage(act),
+                _ => self.apply_storage(act)?,
             }
         }
         // bar_next now holds the adjoint of U^0

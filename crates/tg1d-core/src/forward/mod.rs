@@ -6,7 +6,7 @@ pub mod net;
 pub mod periodic;
 pub mod tridiag;
 
-use crate::error::{Result, Tg1dError};
+use crate::error::{try_vec, Result, Tg1dError};
 use crate::model::{Condition, Problem};
 use crate::simd::{blocks, AVec, Real};
 use crate::wall_law::{self, characteristics, kernel, NodeInput, Scalars};
@@ -284,6 +284,7 @@ impl Setup {
         let mesh = &v.mesh;
         let n = mesh.n_nodes();
         let h = mesh.h().to_vec();
+        resolvable_elements(mesh)?;
         let lim_h = (0..n)
             .map(|i| {
                 let hl = if i > 0 { h[i - 1] } else { f64::INFINITY };
@@ -298,7 +299,7 @@ impl Setup {
             Some(c) => BcData::new(c, dt, n_steps, side),
             None => Ok(BcData::junction(dt)),
         };
-        Ok(Setup {
+        let s = Setup {
             nc,
             beta_vessel: v.beta,
             n,
@@ -323,7 +324,41 @@ impl Setup {
             u0_out: [a_init[n - 1], q_init[n - 1]],
             a_init,
             q_init,
-        })
+        };
+        s.computable_at_rest()?;
+        Ok(s)
+    }
+
+    /// The wave speeds of the rest state (`A = A0`, `Q = 0`) are finite at every node, with
+    /// `lambda2 < 0 < lambda1`: otherwise `area0` or `beta0` is too small or too large to
+    /// compute with in double precision (a subnormal `area0` gave NaN wave speeds, reported as
+    /// a supercritical inflow at step 0). An `Input` error naming the quantity out of scale.
+    fn computable_at_rest(&self) -> Result<()> {
+        for i in 0..self.n {
+            let ch = characteristics(&self.node_input(i, self.a0[i], 0.0), &self.sc);
+            if ch.lambda1.is_finite()
+                && ch.lambda2.is_finite()
+                && ch.lambda2 < 0.0
+                && ch.lambda1 > 0.0
+            {
+                continue;
+            }
+            let (a0, b0) = (self.a0[i], self.b0[i]);
+            let extreme = |x: f64, unit: f64| (x / unit).log10().abs();
+            let name = if extreme(a0, 1.0) >= extreme(b0, 1e5) {
+                "area0"
+            } else {
+                "beta0"
+            };
+            return Err(Tg1dError::input(
+                name,
+                format!(
+                    "the wave speeds at rest are not finite at node {i} (area0 = {a0:e}, beta0 = {b0:e}: lambda1 = {:e}, lambda2 = {:e}); values of this size cannot be computed with in double precision -- give area0 in cm^2 and beta0 in dyn/cm^2 of physical size",
+                    ch.lambda1, ch.lambda2
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Number of nodes.
@@ -1055,6 +1090,27 @@ fn element_rows<T: Real>(e: usize, g: &ElemGeom, a: &[f64], q: &[f64], k: &Kerne
     ]
 }
 
+/// Every element size is a normal number (at least `f64::MIN_POSITIVE`, about 2.2e-308): a
+/// smaller one has an infinite `1/h` and no time step passes its CFL limit (nodes 5e-324 apart
+/// were reported as "use dt <= 0e0"). An `Input` error on `nodes` naming the element.
+fn resolvable_elements(mesh: &crate::mesh::Mesh) -> Result<()> {
+    let (z, h) = (mesh.z(), mesh.h());
+    if let Some(i) = h.iter().position(|h| !(*h >= f64::MIN_POSITIVE)) {
+        return Err(Tg1dError::input(
+            "nodes",
+            format!(
+                "the element between z[{i}] = {:e} and z[{}] = {:e} has size {:e}, below the smallest normal number {:e}: its 1/h overflows and no time step passes its CFL limit -- merge such nodes (elements of a size the scheme can resolve)",
+                z[i],
+                i + 1,
+                z[i + 1],
+                h[i],
+                f64::MIN_POSITIVE
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// One step `U^n -> U^{n+1}` (docs/model.md §3–4) of a vessel with a condition at each end: the
 /// network step of a network of one vessel ([`net::net_step`]'s phases). `a`, `q` hold `U^n`;
 /// the result goes to `an`, `qn`.
@@ -1075,6 +1131,9 @@ pub fn step(
 
 /// The largest trajectory [`simulate`] keeps (8 GiB).
 pub const MAX_TRAJECTORY_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
+
+/// What to change when the system refuses the memory of a trajectory.
+pub(crate) const TRAJECTORY_FIX: &str = "keep fewer steps (a larger `every`) or free memory";
 
 /// A simulated trajectory, sampled every `every` steps.
 #[derive(Clone, Debug)]
@@ -1115,10 +1174,10 @@ pub fn simulate_setup(s: &Setup, every: usize) -> Result<Trajectory> {
         ));
     }
     let mut tr = Trajectory {
-        t: Vec::with_capacity(n_keep),
-        steps: Vec::with_capacity(n_keep),
-        area: Vec::with_capacity(n_keep * n),
-        flux: Vec::with_capacity(n_keep * n),
+        t: try_vec(n_keep, "the trajectory's times", TRAJECTORY_FIX)?,
+        steps: try_vec(n_keep, "the trajectory's steps", TRAJECTORY_FIX)?,
+        area: try_vec(n_keep * n, "the trajectory's areas", TRAJECTORY_FIX)?,
+        flux: try_vec(n_keep * n, "the trajectory's fluxes", TRAJECTORY_FIX)?,
         n_nodes: n,
     };
     // (fresh pages for tens of megabytes: huge ones, see history::pages)

@@ -431,19 +431,18 @@ pub fn simulate_net_setup(s: &NetSetup, every: usize) -> Result<NetTrajectory> {
         ));
     }
     let nv = s.vessels.len();
+    let fix = super::TRAJECTORY_FIX;
+    let rows = |what: &str| -> Result<Vec<Vec<f64>>> {
+        s.vessels
+            .iter()
+            .map(|v| crate::error::try_vec(n_keep * v.n, what, fix))
+            .collect()
+    };
     let mut tr = NetTrajectory {
-        t: Vec::with_capacity(n_keep),
-        steps: Vec::with_capacity(n_keep),
-        area: s
-            .vessels
-            .iter()
-            .map(|v| Vec::with_capacity(n_keep * v.n))
-            .collect(),
-        flux: s
-            .vessels
-            .iter()
-            .map(|v| Vec::with_capacity(n_keep * v.n))
-            .collect(),
+        t: crate::error::try_vec(n_keep, "the trajectory's times", fix)?,
+        steps: crate::error::try_vec(n_keep, "the trajectory's steps", fix)?,
+        area: rows("the trajectory's areas")?,
+        flux: rows("the trajectory's fluxes")?,
         n_nodes: s.vessels.iter().map(|v| v.n).collect(),
     };
     for v in 0..nv {

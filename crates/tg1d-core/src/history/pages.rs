@@ -17,7 +17,7 @@
 //! Fresh pages still cost the kernel's zeroing (measured: 9 % of the tube's gradient in
 //! `clear_page_erms`). An optimizer, or scipy calling `tg1d.gradient`, asks for one gradient
 //! after another of the same size, so each thread keeps the snapshot buffer of its last
-//! gradient, up to [`KEEP_BYTES`], for the next one ([`PageBuf::take`], [`PageBuf::give_back`]).
+//! gradient, up to [`KEEP_BYTES`], for the next one ([`PageBuf::try_take`], [`PageBuf::give_back`]).
 //! A reused buffer holds the states of an earlier run: the adjoint driver writes every slot
 //! before it reads it (a schedule restores only what it stored), so results do not depend on
 //! what was there (tested bitwise).
@@ -64,25 +64,35 @@ unsafe impl Send for PageBuf {}
 const HUGE: usize = 2 << 20;
 
 impl PageBuf {
-    /// `len` zeros.
+    /// `len` zeros (aborts, as any Rust allocation, when the system refuses the memory: for
+    /// small buffers; the snapshots use [`PageBuf::try_zeros`]).
     pub fn zeros(len: usize) -> PageBuf {
-        #[cfg(target_os = "linux")]
-        if len > 0 {
-            if let Some(mem) = map_zeroed(len) {
-                return PageBuf {
-                    mem,
-                    len,
-                    unfenced: Cell::new(false),
-                    fresh: true,
-                };
-            }
+        match PageBuf::try_zeros(len) {
+            Some(b) => b,
+            None => PageBuf {
+                mem: Mem::Heap(AVec::zeros(len)),
+                len,
+                unfenced: Cell::new(false),
+                fresh: true,
+            },
         }
-        PageBuf {
-            mem: Mem::Heap(AVec::zeros(len)),
+    }
+
+    /// `len` zeros, or None when the system refuses the memory (mapped pages, else the heap).
+    pub fn try_zeros(len: usize) -> Option<PageBuf> {
+        let buf = |mem| PageBuf {
+            mem,
             len,
             unfenced: Cell::new(false),
             fresh: true,
+        };
+        #[cfg(target_os = "linux")]
+        if len > 0 {
+            if let Some(mem) = map_zeroed(len) {
+                return Some(buf(mem));
+            }
         }
+        AVec::try_zeros(len).map(|v| buf(Mem::Heap(v)))
     }
 
     /// `self[at..at + src.len()] = src` with non-temporal (streaming) stores where the
@@ -142,15 +152,28 @@ impl PageBuf {
     /// `len` entries, contents unspecified: the thread's spare buffer when it has exactly this
     /// size (an optimizer's gradients all do), fresh zeroed pages otherwise (the spare is then
     /// released: a larger one would hold more memory than the run accounts for, and than its
-    /// memory budget allows).
+    /// memory budget allows). Aborts when the system refuses fresh memory (for tests; the
+    /// adjoint uses [`PageBuf::try_take`]).
+    #[cfg(test)]
     pub fn take(len: usize) -> PageBuf {
+        PageBuf::try_take(len).unwrap_or_else(|| PageBuf::zeros(len))
+    }
+
+    /// `len` entries, contents unspecified: the thread's spare buffer when it has exactly this
+    /// size, fresh zeroed pages otherwise (the spare is released first); None when the system
+    /// refuses the fresh memory.
+    pub fn try_take(len: usize) -> Option<PageBuf> {
         let spare = SPARE.try_with(|s| s.borrow_mut().take()).ok().flatten();
         match spare {
             Some(mut b) if b.len() == len => {
                 b.fresh = false;
-                b
+                Some(b)
             }
-            _ => PageBuf::zeros(len),
+            other => {
+                // the spare of another size goes back first: its memory may be what is missing
+                drop(other);
+                PageBuf::try_zeros(len)
+            }
         }
     }
 
