@@ -159,7 +159,18 @@ def _json_restore(v: Any) -> Any:
 
 
 def _paths(path: Union[str, Path]) -> Tuple[Path, Path]:
-    p = Path(path)
+    import os
+
+    text = os.fspath(path)
+    if not isinstance(text, str):
+        raise InputError(f"invalid input `path`: must be a str or a path; got a {type(path).__name__}")
+    if text == "" or text.endswith(("/", os.sep)) or Path(text).is_dir():
+        # Path("dir/") is Path("dir"): the files would land beside the directory as dir.json
+        raise InputError(
+            f"invalid input `path`: {text!r} is a directory -- give a file name in it "
+            f"(e.g. {os.path.join(text or '.', 'result')!r}; .json and .npz are added)"
+        )
+    p = Path(text)
     if p.suffix in (".json", ".npz"):
         p = p.with_suffix("")
     return p.with_name(p.name + ".json"), p.with_name(p.name + ".npz")

@@ -37,9 +37,21 @@ pub(crate) fn problem_json(p: &PyProblem) -> Result<String> {
 
 pub(crate) fn problem_from_json(s: &str) -> Result<PyProblem> {
     let mut v: serde_json::Value = serde_json::from_str(s).map_err(|e| json_err("Problem", e))?;
+    // absent or null: no budget given; anything but a count of bytes is refused (it was
+    // dropped silently)
     let budget = match v.get("memory_budget") {
-        Some(serde_json::Value::Number(n)) => n.as_u64().map(|b| b as usize),
-        _ => None,
+        None | Some(serde_json::Value::Null) => None,
+        Some(serde_json::Value::Number(n)) if n.as_u64().is_some() => {
+            Some(usize::try_from(n.as_u64().unwrap_or(0)).map_err(|_| {
+                input_err("memory_budget", format!("{n} bytes does not fit this platform"))
+            })?)
+        }
+        Some(other) => {
+            return Err(input_err(
+                "memory_budget",
+                format!("the saved value {other} is no count of bytes -- give a non-negative integer or null"),
+            ))
+        }
     };
     if let Some(np) = v.get_mut("network_problem").map(serde_json::Value::take) {
         // (the network revalidates itself as it deserializes; the problem's values here)

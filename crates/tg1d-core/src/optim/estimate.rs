@@ -596,7 +596,20 @@ fn regularize(obj: &Objective<'_>, opts: &EstimateOptions) -> Result<Option<Tikh
     let prep = obj.prep;
     let set = &prep.set;
     let has_field = set.params.iter().any(|p| p.is_field());
-    if !has_field || opts.regularization == Regularization::None {
+    if !has_field {
+        // Auto means "where it applies"; an explicit weight on no field would be a silent no-op
+        if let Regularization::Smooth(_) | Regularization::Identity(_) = opts.regularization {
+            let names: Vec<&str> = set.params.iter().map(|p| p.name()).collect();
+            return Err(Tg1dError::input(
+                "regularization",
+                format!(
+                    "a Tikhonov term acts on field parameters (one value per node: area0, beta0, ...) and none of {names:?} is one -- drop the regularization (None) or estimate a field"
+                ),
+            ));
+        }
+        return Ok(None);
+    }
+    if opts.regularization == Regularization::None {
         return Ok(None);
     }
     let (gamma, smooth) = match opts.regularization {
@@ -612,6 +625,22 @@ fn regularize(obj: &Objective<'_>, opts: &EstimateOptions) -> Result<Option<Tikh
         return Err(Tg1dError::input(
             "regularization",
             format!("weight must be finite and >= 0 (got {gamma})"),
+        ));
+    }
+    // the term is 0.5 gamma sum (d_i / s)^2 (s the prior's mean size): at a deviation of the
+    // size of the prior it is about gamma n, which must not overflow (a weight of 1.7e308 gave
+    // an infinite penalty next to the start, NaN derivatives with it)
+    let n_field: usize = (0..set.params.len())
+        .filter(|&k| set.params[k].is_field())
+        .map(|k| set.range(k).1)
+        .sum();
+    let most = f64::MAX / (4.0 * n_field.max(1) as f64);
+    if gamma > most {
+        return Err(Tg1dError::input(
+            "regularization",
+            format!(
+                "weight {gamma:e} makes the penalty overflow within a deviation of the size of the prior ({n_field} field values) -- give a weight of at most {most:e}"
+            ),
         ));
     }
     let prior_all = match &opts.prior {
