@@ -398,9 +398,9 @@ def test_e9_an_unstable_or_non_finite_start_is_an_error(pulse):
     with pytest.raises(tg1d.CflError, match=r"CFL number .* at node 0 at step 0 .*use dt <=") as e:
         tg1d.estimate(unstable, obs, params={"beta": (1e4, 2e6)}, global_search="off")
     assert 0 < e.value.dt_max < 1e-4
-    # a finite weight so large that the Tikhonov gradient at the start is NaN
-    with raises(tg1d.EstimationError, None, "gradient component 0 at the start point is NaN",
-                "must give a finite gradient"):
+    # a finite weight so large that the Tikhonov gradient at the start was NaN is now refused
+    # as what it is (issue #18, docs/validation.md H9e)
+    with raises(tg1d.InputError, "regularization", "makes the penalty overflow"):
         tg1d.estimate(p, obs, params={"area0": (0.5 * A0, 2 * A0)}, regularization=("identity", 1.7e308),
                       max_iter=3)
 
