@@ -140,7 +140,28 @@ def test_d5_masked_observations_are_not_measured_and_masks_elsewhere_are_refused
 # -- defect 7: errors name the argument -----------------------------------------------------
 
 
-def test_d7_wrong_types_are_input_errors_naming_the_argument(tmp_path):
+def test_d7_wrong_types_are_type_errors_naming_the_argument():
+    """A wrong type is a TypeError (tg1d.InputTypeError) that is also an InputError (so a
+    ValueError, as the README promises of every tg1d error)."""
+    p = pulse_problem(n_steps=50)
+    obs = synthetic_obs(p, every=10)
+    cases = [
+        ("`periodic`", lambda: tg1d.Flux(T, np.ones(11), periodic="yes")),
+        ("`return_stats`", lambda: p.gradient(obs, wrt=["beta"], return_stats="yes")),
+        ("`name`", lambda: p.get_param(3)),
+        ("`seed`", lambda: tg1d.reference_truth().observations(3, 10, noise=0.01, seed="1")),
+        ("`q`", lambda: tg1d.Flux(T, ["1e5"] * 11)),
+        ("`n_steps`", lambda: tg1d.Problem(vessel(), tg1d.Flux(T, np.ones(11)), tg1d.NonReflecting(),
+                                           dt=1e-5, n_steps="10")),
+    ]
+    for name, f in cases:
+        with raises(TypeError, name) as e:
+            f()
+        assert isinstance(e.value, tg1d.InputTypeError) and isinstance(e.value, tg1d.InputError)
+        assert isinstance(e.value, ValueError) and e.value.name == name.strip("`")
+
+
+def test_d7_wrong_values_are_input_errors_naming_the_argument(tmp_path):
     p = pulse_problem(n_steps=50)
     obs = synthetic_obs(p, every=10)
     with raises(tg1d.InputError, "`periodic`"):

@@ -24,6 +24,7 @@ from ._tg1d import (
     EstimationError,
     Flux,
     InputError,
+    InputTypeError,
     Junction,
     JunctionError,
     Misfit,
@@ -92,6 +93,7 @@ __all__ = [
     # errors
     "Tg1dError",
     "InputError",
+    "InputTypeError",
     "DataError",
     "NegativeAreaError",
     "NonFiniteError",

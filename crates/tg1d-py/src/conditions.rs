@@ -2,7 +2,7 @@
 //! `Reflection`.
 
 use crate::convert::{arr1, flag_or, float, float_or, type_name, vec1};
-use crate::errors::{input_err, Result};
+use crate::errors::{type_err, Result};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -270,7 +270,7 @@ pub(crate) fn condition_of(obj: &Bound<'_, PyAny>, place: &str) -> Result<Condit
     if let Ok(r) = obj.cast::<PyReflection>() {
         return Ok(Condition::Reflection(r.get().rt));
     }
-    Err(input_err(
+    Err(type_err(
         place,
         format!(
             "must be tg1d.Flux(t, q), tg1d.Pressure(t, p), tg1d.Area(t, a), tg1d.NonReflecting(), tg1d.Windkessel(r1=, c=, r2=) or tg1d.Reflection(rt=); got a {}",

@@ -9,7 +9,7 @@
 //! array with masked entries is refused too, except as observation data ([`Mask::Missing`]),
 //! where a masked entry is what NaN already is: not measured.
 
-use crate::errors::{input_err, Result};
+use crate::errors::{input_err, type_err, Result};
 use numpy::ndarray::{Array, ArrayD, IxDyn};
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayDyn, PyArrayLikeDyn};
 use pyo3::prelude::*;
@@ -62,7 +62,7 @@ pub fn owned_as(obj: &Bound<'_, PyAny>, name: &str, mask: Mask) -> Result<Owned>
     let numbers = real_numbers(obj, name, mask)?;
     let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = numbers.extract().map_err(|e| {
         let ty = type_name(obj);
-        input_err(
+        type_err(
             name,
             format!("must be a number or an array of numbers (float64); got a {ty}: {e}"),
         )
@@ -107,7 +107,7 @@ fn real_numbers<'py>(obj: &Bound<'py, PyAny>, name: &str, mask: Mask) -> Result<
     let kind: String = dtype.getattr("kind")?.extract()?;
     let dt = dtype.str()?.to_string();
     let refuse = |what: &str, fix: &str| {
-        Err(input_err(
+        Err(type_err(
             name,
             format!("must be real numbers; got {what} (dtype {dt}) -- {fix}"),
         ))
@@ -324,7 +324,7 @@ pub fn count_from(obj: &Bound<'_, PyAny>, name: &str, min: usize) -> Result<usiz
         format!("an integer >= {min}")
     };
     if obj.is_instance_of::<pyo3::types::PyBool>() {
-        return Err(input_err(name, "must be an integer, not a bool"));
+        return Err(type_err(name, "must be an integer, not a bool"));
     }
     if let Ok(i) = obj.extract::<i64>() {
         return usize::try_from(i)
@@ -336,7 +336,7 @@ pub fn count_from(obj: &Bound<'_, PyAny>, name: &str, min: usize) -> Result<usiz
         }
         return Err(input_err(name, format!("must be {want} (got {x})")));
     }
-    Err(input_err(
+    Err(type_err(
         name,
         format!("must be {want}; got a {}", type_name(obj)),
     ))
@@ -414,7 +414,7 @@ pub fn flag(obj: &Bound<'_, PyAny>, name: &str) -> Result<bool> {
     if numpy_bool {
         return Ok(obj.is_truthy()?);
     }
-    Err(input_err(
+    Err(type_err(
         name,
         format!("must be True or False; got a {}", type_name(obj)),
     ))
@@ -434,7 +434,7 @@ pub fn seed(obj: &Bound<'_, PyAny>, name: &str) -> Result<u64> {
                 return Ok(v);
             }
         }
-        return Err(input_err(
+        return Err(type_err(
             name,
             format!("must be an integer in 0..2**64; got a {}", type_name(obj)),
         ));
@@ -454,7 +454,7 @@ pub fn seed(obj: &Bound<'_, PyAny>, name: &str) -> Result<u64> {
 pub fn text(obj: &Bound<'_, PyAny>, name: &str) -> Result<String> {
     let s = obj
         .cast::<pyo3::types::PyString>()
-        .map_err(|_| input_err(name, format!("must be a str; got a {}", type_name(obj))))?;
+        .map_err(|_| type_err(name, format!("must be a str; got a {}", type_name(obj))))?;
     Ok(s.to_str()?.to_string())
 }
 

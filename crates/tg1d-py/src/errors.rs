@@ -321,6 +321,9 @@ pub fn to_pyerr_at(e: CoreError, prefix: Option<&str>) -> PyErr {
 pub enum Error {
     /// a core error (bad input found by the binding is one too: [`input_err`])
     Core(CoreError),
+    /// an argument of the wrong type, found by the binding ([`type_err`]): an `Input` error
+    /// raised as `tg1d.InputTypeError` (an `InputError` that is also a `TypeError`)
+    Type(CoreError),
     /// a Python exception (raised by Python code the binding called, or by pyo3)
     Py(PyErr),
 }
@@ -344,6 +347,7 @@ impl From<Error> for PyErr {
     fn from(e: Error) -> PyErr {
         match e {
             Error::Core(e) => to_pyerr(e),
+            Error::Type(e) => type_pyerr(e, None),
             Error::Py(e) => e,
         }
     }
@@ -355,6 +359,7 @@ impl Error {
     pub fn into_pyerr_at(self, prefix: &str) -> PyErr {
         match self {
             Error::Core(e) => to_pyerr_at(e, Some(prefix)),
+            Error::Type(e) => type_pyerr(e, Some(prefix)),
             Error::Py(e) => e,
         }
     }
@@ -366,10 +371,67 @@ pub fn input_err(name: impl Into<String>, reason: impl Into<String>) -> Error {
     Error::Core(CoreError::input(name, reason))
 }
 
+/// An argument of the wrong type (a str for a flag, an int for a name, a list for a dict...):
+/// the message and attribute of an [`input_err`], raised as `tg1d.InputTypeError`, so that
+/// both `except TypeError` and `except tg1d.InputError` (a `ValueError`) catch it.
+pub fn type_err(name: impl Into<String>, reason: impl Into<String>) -> Error {
+    Error::Type(CoreError::input(name, reason))
+}
+
+static INPUT_TYPE_ERROR: pyo3::sync::PyOnceLock<Py<PyType>> = pyo3::sync::PyOnceLock::new();
+
+/// `tg1d.InputTypeError(InputError, TypeError)`, made once (pyo3's `create_exception!` takes a
+/// single base).
+fn input_type_error(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
+    INPUT_TYPE_ERROR
+        .get_or_try_init(py, || {
+            let bases = pyo3::types::PyTuple::new(
+                py,
+                [
+                    py.get_type::<InputError>().into_any(),
+                    py.get_type::<pyo3::exceptions::PyTypeError>().into_any(),
+                ],
+            )?;
+            let ns = pyo3::types::PyDict::new(py);
+            ns.set_item("__module__", "tg1d")?;
+            ns.set_item(
+                "__doc__",
+                "An argument of the wrong type (an InputError that is also a TypeError).",
+            )?;
+            let cls = py
+                .get_type::<PyType>()
+                .call1(("InputTypeError", bases, ns))?
+                .cast_into::<PyType>()?;
+            Ok(cls.unbind())
+        })
+        .map(|c| c.bind(py))
+}
+
+fn type_pyerr(e: CoreError, prefix: Option<&str>) -> PyErr {
+    Python::attach(|py| {
+        let msg = match prefix {
+            Some(p) => format!("{p}: {e}"),
+            None => e.to_string(),
+        };
+        let made = input_type_error(py).and_then(|cls| {
+            let v = cls.call1((msg,))?;
+            for (name, a) in attributes(&e) {
+                if let Attr::Str(s) = a {
+                    v.setattr(name, s)?;
+                }
+            }
+            Ok(PyErr::from_value(v))
+        });
+        // the class cannot fail to build; should it, the InputError of the same message
+        made.unwrap_or_else(|_| to_pyerr_at(e, prefix))
+    })
+}
+
 /// Register the exception classes in the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("Tg1dError", py.get_type::<Tg1dError>())?;
+    m.add("InputTypeError", input_type_error(py)?)?;
     for k in ALL_KINDS {
         if k != Kind::Other {
             m.add(k.class_name(), k.py_type(py))?;

@@ -5,7 +5,7 @@ use crate::convert::{
     arr1, arr_i8, count, finite_f64, flag_or, opt_count, opt_float, scalar_or_len, scalar_or_nodes,
     type_name, vec1,
 };
-use crate::errors::{input_err, Error, Result};
+use crate::errors::{input_err, type_err, Error, Result};
 use crate::gil::{detached, Interrupt};
 use crate::observations::obs_of;
 use crate::problem::{param_array, param_for, problem_of, PyProblem};
@@ -100,7 +100,7 @@ pub(crate) fn bounds_of(
     params: &Bound<'_, PyAny>,
 ) -> Result<Vec<(String, Param, usize, Bounds)>> {
     let d = params.cast::<PyDict>().map_err(|_| {
-        input_err(
+        type_err(
             "params",
             format!(
                 "must be a dict name -> (lo, hi), e.g. {{\"beta\": (1e4, 2e6)}}; got a {}",
@@ -117,7 +117,7 @@ pub(crate) fn bounds_of(
     let mut out = Vec::with_capacity(d.len());
     for (k, v) in d.iter() {
         let name: String = k.extract().map_err(|_| {
-            input_err(
+            type_err(
                 "params",
                 format!(
                     "keys must be parameter names (str); got a {}",
@@ -478,7 +478,7 @@ pub fn estimate<'py>(
     opts.memory_budget = budget.of(&pp);
     let user = match callback.filter(|c| !c.is_none()) {
         Some(c) if !c.is_callable() => {
-            return Err(input_err(
+            return Err(type_err(
                 "callback",
                 format!("must be callable; got a {}", type_name(c)),
             ))
@@ -531,7 +531,7 @@ pub fn estimate_batch<'py>(
     let threads = opt_count(threads, "threads")?;
     tg1d_core::optim::batch::check_threads(threads)?;
     let list = items.cast::<PyList>().map_err(|_| {
-        input_err(
+        type_err(
             "items",
             format!(
                 "must be a list of (problem, obs, params, x0) tuples; got a {}",

@@ -4,7 +4,7 @@
 
 use crate::conditions::{condition_of, condition_to_py};
 use crate::convert::{scalar_or_len, text, type_name};
-use crate::errors::{input_err, Result};
+use crate::errors::{input_err, type_err, Result};
 use crate::gil::detached;
 use crate::observations::PyObservations;
 use crate::problem::{names_of, param_array, stats_dict, PySimulation};
@@ -135,7 +135,7 @@ fn dict_of<'py>(
         None => Ok(Vec::new()),
         Some(o) => {
             let d = o.cast::<PyDict>().map_err(|_| {
-                input_err(
+                type_err(
                     what,
                     format!(
                         "must be a dict vessel name -> value; got a {}",
@@ -164,7 +164,7 @@ impl PyNetwork {
             .into_iter()
             .map(|(name, v)| {
                 let v = v.cast::<PyVessel>().map_err(|_| {
-                    input_err(
+                    type_err(
                         format!("vessels['{name}']"),
                         format!("must be a tg1d.Vessel; got a {}", type_name(&v)),
                     )
@@ -176,7 +176,7 @@ impl PyNetwork {
             None => Vec::new(),
             Some(j) => {
                 let it = j.try_iter().map_err(|_| {
-                    input_err(
+                    type_err(
                         "junctions",
                         format!("must be a list of tg1d.Junction; got a {}", type_name(j)),
                     )
@@ -185,7 +185,7 @@ impl PyNetwork {
                     .map(|(k, item)| {
                         let item = item?;
                         let jn = item.cast::<PyJunction>().map_err(|_| {
-                            input_err(
+                            type_err(
                                 format!("junctions[{k}]"),
                                 format!("must be a tg1d.Junction; got a {}", type_name(&item)),
                             )
@@ -376,7 +376,7 @@ pub(crate) fn net_obs_of(
     } else {
         obj.try_iter()
             .map_err(|_| {
-                input_err(
+                type_err(
                     "obs",
                     format!(
                         "must be a tg1d.Observations or a list of them; got a {}",
@@ -398,7 +398,7 @@ pub(crate) fn net_obs_of(
         .enumerate()
         .map(|(k, o)| {
             let o = o.cast::<PyObservations>().map_err(|_| {
-                input_err(format!("obs[{k}]"), format!("must be a tg1d.Observations; got a {}", type_name(o)))
+                type_err(format!("obs[{k}]"), format!("must be a tg1d.Observations; got a {}", type_name(o)))
             })?;
             let o = o.get();
             let v = match &o.vessel {
@@ -541,7 +541,7 @@ pub(crate) fn estimate<'py>(
     use tg1d_core::optim::{estimate_network, NetBounds};
     let obs = net_obs_of(p, obs)?;
     let d = params.cast::<PyDict>().map_err(|_| {
-        input_err(
+        type_err(
             "params",
             format!(
                 "must be a dict \"<vessel>.<name>\" -> (lo, hi); got a {}",
@@ -652,7 +652,7 @@ pub fn load_openbf(
     n_cycles: Option<&Bound<'_, PyAny>>,
 ) -> Result<crate::problem::PyProblem> {
     let path: std::path::PathBuf = path.extract().map_err(|_| {
-        input_err(
+        type_err(
             "path",
             format!("must be a str or a path; got a {}", type_name(path)),
         )

@@ -1,7 +1,7 @@
 //! `tg1d.Observations` (the data) and `tg1d.Misfit` (docs/model.md §5).
 
 use crate::convert::{arr1, arr2, grid, same, scalar_or_grid, type_name, vec1, Mask};
-use crate::errors::{input_err, Result};
+use crate::errors::{input_err, type_err, Result};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -279,7 +279,7 @@ pub(crate) fn obs_of(obj: &Bound<'_, PyAny>) -> Result<Observations> {
     Ok(obj
         .cast::<PyObservations>()
         .map_err(|_| {
-            input_err(
+            type_err(
                 "obs",
                 format!("must be a tg1d.Observations; got a {}", type_name(obj)),
             )

@@ -6,7 +6,7 @@ use crate::convert::{
     arr0, arr1, arr2, count_from, flag_or, float, grid, opt_count, scalar_or_len, scalar_or_nodes,
     text, type_name, vec1, Mask,
 };
-use crate::errors::{input_err, Result};
+use crate::errors::{input_err, type_err, Result};
 use crate::gil::detached;
 use crate::network::PyNetwork;
 use crate::observations::{obs_of, PyMisfit};
@@ -226,7 +226,7 @@ pub(crate) fn names_of(obj: &Bound<'_, PyAny>, what: &str) -> Result<Vec<String>
         return Ok(vec![s.to_str()?.to_string()]);
     }
     let it = obj.try_iter().map_err(|_| {
-        input_err(
+        type_err(
             what,
             format!(
                 "must be a list of parameter names; got a {}",
@@ -238,7 +238,7 @@ pub(crate) fn names_of(obj: &Bound<'_, PyAny>, what: &str) -> Result<Vec<String>
     for item in it {
         let item = item?;
         let s = item.cast::<PyString>().map_err(|_| {
-            input_err(
+            type_err(
                 what,
                 format!(
                     "must contain parameter names (str); got a {}",
@@ -304,7 +304,7 @@ impl PyProblem {
         let vessel = vessel
             .cast::<PyVessel>()
             .map_err(|_| {
-                input_err(
+                type_err(
                     "vessel",
                     format!(
                         "must be a tg1d.Vessel or a tg1d.Network; got a {}",
@@ -611,7 +611,7 @@ pub(crate) fn problem_of(obj: &Bound<'_, PyAny>) -> Result<PyProblem> {
     Ok(obj
         .cast::<PyProblem>()
         .map_err(|_| {
-            input_err(
+            type_err(
                 "problem",
                 format!("must be a tg1d.Problem; got a {}", type_name(obj)),
             )
@@ -657,7 +657,7 @@ fn pair_of(i: &Bound<'_, PyAny>, what: &str) -> Result<(Vec<f64>, Vec<f64>)> {
 /// A network's initial state from a dict name -> (area, flux) naming every vessel.
 fn net_initial(net: &Network, i: &Bound<'_, PyAny>) -> Result<Vec<(Vec<f64>, Vec<f64>)>> {
     let d = i.cast::<PyDict>().map_err(|_| {
-        input_err(
+        type_err(
             "initial",
             format!(
                 "must be None or a dict vessel name -> (area, flux); got a {}",

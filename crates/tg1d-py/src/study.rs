@@ -2,7 +2,7 @@
 //! (`study_row`; `tg1d.run_study` loops over the samplings in Python, for progress).
 
 use crate::convert::{arr1, arr2, float_or, opt_count, seed, type_name};
-use crate::errors::{input_err, Result};
+use crate::errors::{input_err, type_err, Result};
 use crate::estimate::{options_of, result_dict};
 use crate::gil::detached;
 use crate::observations::PyObservations;
@@ -245,7 +245,7 @@ pub fn study_row<'py>(
     options: Option<&Bound<'py, PyDict>>,
 ) -> Result<Bound<'py, PyTuple>> {
     let truth = truth.cast::<PyTruth>().map_err(|_| {
-        input_err(
+        type_err(
             "truth",
             format!(
                 "must be a tg1d.Truth (from tg1d.reference_truth()); got a {}",

@@ -141,13 +141,24 @@ pub fn predicted_estimate_error(
         }
         off += n;
     }
-    let has_field = names.iter().any(|n| n == "beta0" || n == "area0");
+    let is_field = |n: &String| n == "beta0" || n == "area0";
+    let has_field = names.iter().any(is_field);
     let early = !(has_field && opts.regularization != Regularization::None);
-    if has_field {
-        if let Regularization::Smooth(g) | Regularization::Identity(g) = opts.regularization {
-            if !(g >= 0.0) || !g.is_finite() {
-                return Some(("regularization".into(), false));
-            }
+    if let Regularization::Smooth(g) | Regularization::Identity(g) = opts.regularization {
+        // an explicit term needs a field parameter (issue #18, H9d), before any forward run
+        if !has_field {
+            return Some(("regularization".into(), true));
+        }
+        // a finite weight, small enough that the penalty at a deviation of the prior's size
+        // does not overflow (H9e)
+        let n_field: usize = names
+            .iter()
+            .zip(&sizes)
+            .filter(|(n, _)| is_field(n))
+            .map(|(_, s)| *s)
+            .sum();
+        if !(g >= 0.0) || !g.is_finite() || g > f64::MAX / (4.0 * n_field.max(1) as f64) {
+            return Some(("regularization".into(), false));
         }
     }
     let finite = lo.iter().chain(&hi).all(|v| v.is_finite());

@@ -353,8 +353,8 @@ impl Setup {
             return Err(Tg1dError::input(
                 name,
                 format!(
-                    "the wave speeds at rest are not finite at node {i} (area0 = {a0:e}, beta0 = {b0:e}: lambda1 = {:e}, lambda2 = {:e}); values of this size cannot be computed with in double precision -- give area0 in cm^2 and beta0 in dyn/cm^2 of physical size",
-                    ch.lambda1, ch.lambda2
+                    "the wave speeds at rest cannot be computed at node {i} (area0 = {a0:e}, beta0 = {b0:e}, beta1 = {}): values of this size are out of reach of double precision -- give area0 in cm^2 and beta0 in dyn/cm^2 of physical size",
+                    self.sc.beta1
                 ),
             ));
         }
