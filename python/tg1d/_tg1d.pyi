@@ -1,7 +1,19 @@
 # Hand-written stubs of the extension module tg1d._tg1d (the Rust binding of tg1d-core).
-# Checked with: python -m mypy.stubtest tg1d._tg1d
+# Checked with: python -m mypy.stubtest tg1d._tg1d (scripts/test-all.sh runs it)
 
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union, final
+from typing import (
+    Any,
+    Callable,
+    Dict,
+    List,
+    Literal,
+    Optional,
+    Sequence,
+    Tuple,
+    Union,
+    final,
+    overload,
+)
 
 import numpy as np
 import numpy.typing as npt
@@ -24,14 +36,19 @@ __all__ = [
     "Flux",
     "InputError",
     "InputTypeError",
+    "Junction",
+    "JunctionError",
     "Misfit",
     "NegativeAreaError",
+    "Network",
+    "NetworkSimulation",
     "NonFiniteError",
     "NonReflecting",
     "Observations",
     "PARAM_NAMES",
     "Pressure",
     "Problem",
+    "Reflection",
     "SAMPLINGS",
     "Simulation",
     "SupercriticalError",
@@ -43,7 +60,10 @@ __all__ = [
     "__version__",
     "_from_json",
     "estimate",
+    "estimate_batch",
+    "load_openbf",
     "reference_truth",
+    "release_snapshot_buffer",
     "study",
     "study_row",
 ]
@@ -314,9 +334,10 @@ class NetworkSimulation:
     def steps(self) -> Any: ...
     @property
     def names(self) -> List[str]: ...
-    def __getitem__(self, name: str) -> Simulation: ...
+    def __getitem__(self, name: str, /) -> Simulation: ...
     def __len__(self) -> int: ...
 
+@final
 class Problem:
     def __new__(
         cls,
@@ -330,12 +351,28 @@ class Problem:
     ) -> Problem: ...
     def simulate(self, every: Optional[int] = None) -> Any: ...
     def misfit(self, obs: Union[Observations, Sequence[Observations]]) -> Misfit: ...
+    @overload
     def gradient(
         self,
         obs: Union[Observations, Sequence[Observations]],
         wrt: Optional[Union[str, Sequence[str]]] = None,
-        return_stats: Optional[bool] = None,
-    ) -> Tuple[Any, ...]: ...
+        return_stats: Optional[Literal[False]] = None,
+    ) -> Tuple[float, Dict[str, _F64]]: ...
+    @overload
+    def gradient(
+        self,
+        obs: Union[Observations, Sequence[Observations]],
+        wrt: Optional[Union[str, Sequence[str]]],
+        return_stats: Literal[True],
+    ) -> Tuple[float, Dict[str, _F64], Dict[str, Any]]: ...
+    @overload
+    def gradient(
+        self,
+        obs: Union[Observations, Sequence[Observations]],
+        wrt: Optional[Union[str, Sequence[str]]] = None,
+        *,
+        return_stats: Literal[True],
+    ) -> Tuple[float, Dict[str, _F64], Dict[str, Any]]: ...
     @property
     def network(self) -> Optional[Network]: ...
     def get_param(self, name: str) -> _F64: ...
@@ -371,17 +408,24 @@ def _from_json(kind: str, state: str) -> Any: ...
 # regularization, memory_budget; one parser for both functions: an option not given takes its
 # default, None means the default (global_search: no scan; regularization: none; memory_budget:
 # the core's default budget, while not giving it means the problem's)
+# `obs`: one Observations, or on a network a sequence of them (each naming its vessel);
+# `params` names: single-vessel names, or "<vessel>.<name>" on a network
 def estimate(
     problem: Problem,
-    obs: Observations,
+    obs: Union[Observations, Sequence[Observations]],
     params: Dict[str, Tuple[Any, Any]],
     x0: Optional[Union[Dict[str, Any], _ArrayLike]] = None,
     max_iter: Optional[int] = None,
     callback: Optional[Callable[[Dict[str, Any]], Any]] = None,
     **options: Any,
 ) -> Dict[str, Any]: ...
+
+# items: (problem, obs, params, x0) tuples, single-vessel and network problems mixed; the
+# results bitwise those of `estimate` item by item, whatever `threads`
 def estimate_batch(
-    items: List[Tuple[Problem, Observations, Dict[str, Tuple[Any, Any]], Any]],
+    items: List[
+        Tuple[Problem, Union[Observations, Sequence[Observations]], Dict[str, Tuple[Any, Any]], Any]
+    ],
     threads: Optional[int] = None,
     return_errors: Optional[bool] = None,
     **options: Any,

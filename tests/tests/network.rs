@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use tg1d_core::adjoint::{
     gradient, gradient_network, misfit_network, tangent_network, InputVector,
 };
-use tg1d_core::forward::net::simulate_network;
+use tg1d_core::forward::net::{simulate_net_setup, simulate_network};
 use tg1d_core::forward::simulate;
 use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, NetworkSpec};
@@ -656,6 +656,16 @@ fn a_junction_that_cannot_converge_is_a_typed_error_naming_it() {
 /// A random tree of up to 20 vessels: each new vessel starts at the end of a random earlier one
 /// that has fewer than three children; random conditions at the free ends; random parameters.
 fn random_network(seed: u64, n: usize, dt: f64) -> std::result::Result<NetProblem, Tg1dError> {
+    random_network_with(seed, n, dt, None)
+}
+
+/// [`random_network`], every vessel with `beta1` if given.
+fn random_network_with(
+    seed: u64,
+    n: usize,
+    dt: f64,
+    beta1_all: Option<f64>,
+) -> std::result::Result<NetProblem, Tg1dError> {
     let mut rng = Rng::new(seed);
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
     for v in 1..n {
@@ -675,6 +685,7 @@ fn random_network(seed: u64, n: usize, dt: f64) -> std::result::Result<NetProble
             } else {
                 0.4 + 0.3 * rng.uniform()
             };
+            let beta1 = beta1_all.unwrap_or(beta1);
             (
                 names[v].clone(),
                 tapered(
@@ -758,9 +769,84 @@ proptest! {
     }
 }
 
+/// Leaving a vessel's beta1 adjoint out changes no other entry of the gradient (bitwise) and
+/// marks its beta1 entry NaN; asked for, it is the full gradient's.
+#[test]
+fn the_beta1_adjoint_left_out_changes_nothing_else() {
+    use tg1d_core::adjoint::gradient_network_beta1;
+    let p = network(Topo::Bif, JunctionPressure::Total, 0.6, 300, false);
+    let o = net_obs(&p);
+    let (m, g, _) = gradient_network(&p, &refs(&o), None).unwrap();
+    let mask = [true, false, false];
+    let (m2, g2, _) = gradient_network_beta1(&p, &refs(&o), None, &mask).unwrap();
+    assert_eq!(m.j.to_bits(), m2.j.to_bits());
+    for v in 0..3 {
+        assert!(g[v].beta1.is_finite() && g[v].beta1 != 0.0);
+        if mask[v] {
+            assert_eq!(g2[v].beta1.to_bits(), g[v].beta1.to_bits());
+        } else {
+            assert!(g2[v].beta1.is_nan());
+        }
+        let (mut a, mut b) = (g[v].clone(), g2[v].clone());
+        a.beta1 = 0.0;
+        b.beta1 = 0.0;
+        assert_eq!(grad_bits(&a), grad_bits(&b), "vessel {v}");
+    }
+    assert!(gradient_network_beta1(&p, &refs(&o), None, &[true]).is_err());
+}
+
+/// A trajectory's bits, or the error's text.
+fn run_bits(s: tg1d_core::forward::net::NetSetup) -> std::result::Result<Vec<u64>, String> {
+    let tr = simulate_net_setup(&s, 7).map_err(|e| e.to_string())?;
+    Ok(tr
+        .area
+        .iter()
+        .chain(&tr.flux)
+        .flat_map(|x| x.iter().map(|y| y.to_bits()))
+        .collect())
+}
+
+/// The fused passes (one kernel pass and one assembly over every node of a network whose
+/// vessels share alpha, K_R, beta1) give bitwise the vessel-by-vessel result, on every topology,
+/// both junction pressures, beta1 = 1/2 (square root) and 0.6 (general power).
+#[test]
+fn fused_passes_are_the_vessel_by_vessel_step_bitwise() {
+    use tg1d_core::forward::net::NetSetup;
+    for topo in [Topo::Two, Topo::Bif, Topo::Trif, Topo::Merge] {
+        for pressure in [JunctionPressure::Total, JunctionPressure::Static] {
+            for beta1 in [0.5, 0.6] {
+                let p = network(topo, pressure, beta1, 300, false);
+                let s = NetSetup::new(&p).unwrap();
+                assert!(s.fused(), "{topo:?}: the vessels share their scalars");
+                let fused = run_bits(s.clone()).unwrap();
+                let plain = run_bits(s.without_fused_passes()).unwrap();
+                assert!(fused == plain, "{topo:?} {pressure:?} beta1 {beta1}");
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    /// Random networks with a common beta1, time steps on both sides of the CFL limit: the fused
+    /// and the vessel-by-vessel steps give the same bits, or the same error.
+    #[test]
+    fn fused_passes_agree_on_random_networks(seed in 0u64..1_000_000, n in 2usize..=20, dt_exp in -6.0f64..-3.5) {
+        use tg1d_core::forward::net::NetSetup;
+        let dt = 10f64.powf(dt_exp);
+        if let Ok(p) = random_network_with(seed, n, dt, Some(0.5)) {
+            if let Ok(s) = NetSetup::new(&p) {
+                prop_assert!(s.fused());
+                prop_assert_eq!(run_bits(s.clone()), run_bits(s.without_fused_passes()));
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // network parameters: "<vessel>.<name>" and shared factors
 
+use tg1d_core::optim::batch::NetBatchItem;
 use tg1d_core::params::{NetParam, NetParamSet};
 
 fn param_set(p: &NetProblem) -> NetParamSet {
@@ -1113,4 +1199,277 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
         vec!["parent stiffness", "children stiffness", "c2.rt"]
     );
     assert!(res.nfev >= res.njev && res.history.len() == res.nit as usize + 1);
+}
+
+/// Flux at four sections of every vessel, every 20 steps: `truth`'s own model values.
+fn twin_data(truth: &NetProblem) -> Vec<(usize, Observations)> {
+    use tg1d_core::adjoint::GradientRun;
+    let template = net_obs(truth);
+    let o = refs(&template);
+    let mut run = GradientRun::new_network(truth, &o, None).unwrap();
+    run.forward().unwrap();
+    template
+        .iter()
+        .zip(run.model_values_all())
+        .map(|((v, t), (_, mq))| {
+            let obs = Observations::new(
+                t.z.clone(),
+                t.t.clone(),
+                vec![f64::NAN; mq.len()],
+                mq.to_vec(),
+                vec![1.0],
+                vec![1.0],
+            );
+            (*v, obs.unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn a_network_batch_is_bitwise_the_estimations_one_by_one_whatever_the_threads() {
+    use tg1d_core::optim::batch::{estimate_jobs, estimate_network_batch, Job, JobResult};
+    use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
+    let mut items = Vec::new();
+    for (k, topo) in [Topo::Bif, Topo::Two, Topo::Merge, Topo::Bif]
+        .into_iter()
+        .enumerate()
+    {
+        let p = network(topo, JunctionPressure::Total, 0.5, 300, false);
+        let net = &p.network;
+        let last = net.name(net.len() - 1).to_string();
+        let params = vec![
+            NetParam::factor(net, "stiffness", &[&format!("{}.beta0", net.name(0))]).unwrap(),
+            NetParam::parse(net, &format!("{last}.friction")).unwrap(),
+        ];
+        let truth = NetParamSet::new(&p, &params)
+            .unwrap()
+            .apply(&p, &[1.0 + 0.05 * k as f64, 1.2])
+            .unwrap();
+        let bounds: Vec<NetBounds> = params
+            .iter()
+            .zip([(0.5, 2.0), (0.1, 5.0)])
+            .map(|(q, (lo, hi))| NetBounds {
+                param: q.clone(),
+                lo: vec![lo],
+                hi: vec![hi],
+            })
+            .collect();
+        items.push(NetBatchItem {
+            obs: twin_data(&truth),
+            problem: p,
+            bounds,
+            x0: None,
+        });
+    }
+    // an item that fails (lo > hi) fails alone, at its place
+    let mut bad = items[1].clone();
+    bad.bounds[1].lo = vec![6.0];
+    items.insert(2, bad);
+    let opts = EstimateOptions {
+        max_iter: 8,
+        ..EstimateOptions::default()
+    };
+    let one_by_one: Vec<_> = items
+        .iter()
+        .map(|it| estimate_network(&it.problem, &it.obs_refs(), &it.bounds, None, &opts, None))
+        .collect();
+    let serial = estimate_network_batch(&items, &opts, Some(1)).unwrap();
+    let parallel = estimate_network_batch(&items, &opts, Some(2)).unwrap();
+    let mixed = estimate_jobs(
+        &items.iter().cloned().map(Job::Network).collect::<Vec<_>>(),
+        &|_| &opts,
+        None,
+    )
+    .unwrap();
+    assert_eq!(serial.len(), 5);
+    for (k, one) in one_by_one.iter().enumerate() {
+        let m = match &mixed[k] {
+            Ok(JobResult::Network(r)) => Ok(r),
+            Ok(JobResult::Single(_)) => panic!("item {k}: a single-vessel result"),
+            Err(e) => Err(e),
+        };
+        let runs = [serial[k].as_ref(), parallel[k].as_ref(), m];
+        match one {
+            Err(e) => {
+                assert_eq!(k, 2);
+                assert!(e.to_string().contains("lo = 6"), "{e}");
+                for r in runs {
+                    assert_eq!(r.unwrap_err().to_string(), e.to_string());
+                }
+            }
+            Ok(one) => {
+                assert!(one.nit > 0 && one.fun < one.history[0], "item {k}");
+                for r in runs {
+                    let r = r.unwrap();
+                    assert_eq!(bits(&r.x), bits(&one.x), "item {k}");
+                    assert_eq!(bits(&r.jac), bits(&one.jac), "item {k}");
+                    assert_eq!(bits(&r.history), bits(&one.history), "item {k}");
+                    assert_eq!((r.nit, r.nfev, r.njev), (one.nit, one.nfev, one.njev));
+                }
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// ADAN56 (77 segments, 46 junctions, 31 Windkessels; openBF's mesh), over a short horizon
+
+/// ADAN56 from openBF's file, its first `n_steps` steps.
+fn adan56(n_steps: usize) -> NetProblem {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/openbf/adan56.yaml");
+    let p = tg1d_core::openbf::load(&path, None, Some(1)).unwrap();
+    NetProblem::new(p.network, p.dt, n_steps, None).unwrap()
+}
+
+/// Flux at the midpoint of ten segments (every 10th step), pressure at two.
+fn adan56_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
+    let t_end = p.dt * p.n_steps as f64;
+    let ts: Vec<f64> = (1..=p.n_steps / 10)
+        .map(|k| (10 * k) as f64 * p.dt)
+        .collect();
+    let mut rng = Rng::new(56);
+    (0..10)
+        .map(|k| {
+            let v = k * 7 % p.network.len();
+            let z = p.network.vessel(v).mesh.z();
+            let zs = vec![0.5 * (z[0] + z[z.len() - 1])];
+            let m = ts.len();
+            let flux: Vec<f64> = (0..m).map(|_| 2.0 * rng.sym()).collect();
+            let o = Observations::new(
+                zs,
+                ts.clone(),
+                vec![f64::NAN; m],
+                flux,
+                vec![1.0],
+                vec![1.0],
+            )
+            .unwrap();
+            let o = if k < 2 {
+                let pres: Vec<f64> = (0..m).map(|_| 1.0e5 * (1.0 + 0.1 * rng.sym())).collect();
+                o.with_pressure(pres, vec![1e-6]).unwrap()
+            } else {
+                o
+            };
+            assert!(t_end > 0.0);
+            (v, o)
+        })
+        .collect()
+}
+
+/// A direction in every segment's stiffness field and every outlet's R1, C, R2 (zero elsewhere).
+fn stiffness_and_windkessel_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
+    let mut rng = Rng::new(seed);
+    let mut d = InputVector::zeros_for_network(&p.network);
+    for (v, dv) in d.iter_mut().enumerate() {
+        let ves = p.network.vessel(v);
+        dv.beta0 = ves.beta0.iter().map(|b| 1e-2 * b * rng.sym()).collect();
+        if let Some(Condition::Windkessel(w)) =
+            p.network.condition(v, tg1d_core::forward::Side::Outlet)
+        {
+            dv.windkessel = vec![
+                1e-2 * w.r1 * rng.sym(),
+                1e-2 * w.c * rng.sym(),
+                1e-2 * w.r2 * rng.sym(),
+            ];
+        }
+    }
+    d
+}
+
+/// ADAN56's 46 junctions conserve mass to round-off at every kept step of the first 1500 steps
+/// (72 ms: the pulse has crossed the arch's and the thoracic aorta's junctions); openBF reports
+/// up to about 1 % imbalance at its ADAN56 junctions. Round-off here is that of the
+/// compatibility lines `Q = w + mu A`, whose terms are of the order of `A c` (c the wave speed)
+/// and cancel to the flux: the imbalance is measured against `max_m A0_m c0_m` of the junction,
+/// and, where the pulse has fully arrived (`max |Q| >= 1 cm^3/s`), also against `max |Q|`.
+#[test]
+fn adan56_junctions_conserve_mass_to_round_off() {
+    let p = adan56(1500);
+    let tr = simulate_network(&p, 10).unwrap();
+    let net = &p.network;
+    let (mut worst_ac, mut worst_q): (f64, f64) = (0.0, 0.0);
+    let mut crossed = 0;
+    for j in 0..net.junctions().len() {
+        let (mut sums, mut scale, mut ac) = (Vec::new(), 0.0f64, 0.0f64);
+        for &(v, side) in net.junction_ends(j) {
+            let ves = net.vessel(v);
+            let b = match side {
+                tg1d_core::forward::Side::Outlet => ves.a0.len() - 1,
+                tg1d_core::forward::Side::Inlet => 0,
+            };
+            let c0 = (ves.beta0[b] * ves.beta1 / ves.rho).sqrt();
+            ac = ac.max(ves.a0[b] * c0);
+        }
+        for k in 0..tr.t.len() {
+            let mut sum = 0.0;
+            for &(v, side) in net.junction_ends(j) {
+                let n = tr.n_nodes[v];
+                let (i, s) = match side {
+                    tg1d_core::forward::Side::Outlet => (n - 1, 1.0),
+                    tg1d_core::forward::Side::Inlet => (0, -1.0),
+                };
+                let q = tr.flux[v][k * n + i];
+                sum += s * q;
+                scale = scale.max(q.abs());
+            }
+            sums.push(sum);
+        }
+        let imb = sums.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        worst_ac = worst_ac.max(imb / ac);
+        if scale >= 1.0 {
+            crossed += 1;
+            worst_q = worst_q.max(imb / scale);
+        }
+    }
+    println!(
+        "ADAN56: worst |sum s Q| / max A0 c0 = {worst_ac:.1e}; over the {crossed} junctions the pulse \
+         has reached, / max |Q| = {worst_q:.1e}"
+    );
+    assert!(crossed >= 5, "the pulse reached {crossed} junctions only");
+    assert!(
+        worst_ac <= 2e-15,
+        "junction mass imbalance {worst_ac:e} of A0 c0"
+    );
+    assert!(
+        worst_q <= 5e-13,
+        "junction mass imbalance {worst_q:e} of max |Q|"
+    );
+}
+
+/// The gradient of a misfit on ADAN56 (flux at ten segments, pressure at two) with respect to
+/// every segment's stiffness field and every outlet's R1, C, R2, checkpointed inside 16 MiB (a
+/// tenth of the history): the dot-product test against the tangent (every input, not only those)
+/// and central differences in two directions.
+#[test]
+fn adan56_gradient_passes_the_dot_product_test_and_central_differences() {
+    let p = adan56(300);
+    let obs = adan56_obs(&p);
+    let o = refs(&obs);
+    let (m, g, stats) = gradient_network(&p, &o, Some(16 << 20)).unwrap();
+    println!("ADAN56 gradient, 300 steps: {stats:?}");
+    let (_, g_full, _) = gradient_network(&p, &o, None).unwrap();
+    for v in 0..g.len() {
+        assert_eq!(
+            grad_bits(&g[v]),
+            grad_bits(&g_full[v]),
+            "checkpointed = full history, vessel {v}"
+        );
+    }
+    let d_all = direction(&p, 3);
+    let tl = tangent_network(&p, &o, &d_all).unwrap().dj;
+    let ad = dot(&g, &d_all);
+    let rel = (tl - ad).abs() / tl.abs().max(ad.abs());
+    println!("ADAN56 dot product: tangent {tl:+.12e} adjoint {ad:+.12e} rel {rel:.1e}");
+    assert!(rel <= 1e-12, "{tl} vs {ad} ({rel:e})");
+    for seed in [7u64, 8] {
+        let d = stiffness_and_windkessel_direction(&p, seed);
+        let eps = 1e-3;
+        let jp = misfit_network(&perturbed(&p, &d, eps), &o).unwrap().j;
+        let jm = misfit_network(&perturbed(&p, &d, -eps), &o).unwrap().j;
+        let fd = (jp - jm) / (2.0 * eps);
+        let ad = dot(&g, &d);
+        let rel = (fd - ad).abs() / ad.abs();
+        println!("ADAN56 central difference {seed}: {fd:+.10e} adjoint {ad:+.10e} rel {rel:.1e} (J {:.6e})", m.j);
+        assert!(rel <= 1e-6, "{fd} vs {ad} ({rel:e})");
+    }
 }

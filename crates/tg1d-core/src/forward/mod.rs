@@ -1,6 +1,7 @@
 //! The forward model: one Taylor–Galerkin step (docs/model.md §3) with its boundary and
 //! compatibility conditions (docs/model.md §4), and the checks made at every step.
 
+mod boundary;
 pub mod junction;
 pub mod net;
 pub mod periodic;
@@ -9,8 +10,10 @@ pub mod tridiag;
 use crate::error::{try_vec, Result, Tg1dError};
 use crate::model::{Condition, Problem};
 use crate::simd::{blocks, AVec, Real};
-use crate::wall_law::{self, characteristics, kernel, NodeInput, Scalars};
-use nalgebra::{Matrix2, Vector2};
+use crate::wall_law::{characteristics, kernel, NodeInput, Scalars};
+pub(crate) use boundary::{
+    boundary_system, compat, solve2x2, solve2x2_transpose, windkessel_row_jac, Compat,
+};
 pub use tridiag::MassFactor;
 
 /// Stability limit of the CFL number `max |lambda| dt / h` for this TG2 scheme with consistent
@@ -231,6 +234,18 @@ impl NodeConsts {
     }
 }
 
+/// What a kernel pass reads besides the state: the scalars shared by its nodes, the per-node
+/// constants and CFL limits. A vessel's ([`Setup::kernel_consts`]) or a network's nodes
+/// concatenated when its vessels share the scalars (`net::Fused`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KernelConsts<'a> {
+    pub alpha: f64,
+    pub kr: f64,
+    pub beta1: f64,
+    pub nc: &'a NodeConsts,
+    pub lim: &'a [f64],
+}
+
 /// `r^beta1` strategies, chosen once per pass (a branch inside the loop would let the
 /// compiler evaluate `pow` speculatively for every node).
 pub(crate) trait PowB1 {
@@ -385,6 +400,31 @@ impl Setup {
             b0: self.b0[i],
             da0: self.da0[i],
             db0: self.db0[i],
+        }
+    }
+
+    /// The constants of this vessel's kernel pass.
+    #[inline]
+    pub(crate) fn kernel_consts(&self) -> KernelConsts<'_> {
+        KernelConsts {
+            alpha: self.sc.alpha,
+            kr: self.sc.kr,
+            beta1: self.sc.beta1,
+            nc: &self.nc,
+            lim: &self.lim_h,
+        }
+    }
+
+    /// The element geometry of this vessel's assembly.
+    #[inline]
+    pub(crate) fn elem_geom(&self) -> ElemGeom<'_> {
+        let m = self.n - 1;
+        ElemGeom {
+            dt: self.dt,
+            h: &self.h[..m],
+            ih: &self.ih[..m],
+            h3: &self.h3[..m],
+            h6: &self.h6[..m],
         }
     }
 
@@ -577,215 +617,6 @@ impl Workspace {
     }
 }
 
-/// The 2x2 boundary system `Theta U_b^{n+1} = T` of one end (docs/model.md §4, paper eq. 19).
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct BoundarySystem {
-    pub theta: Matrix2<f64>,
-    pub t: Vector2<f64>,
-    /// the datum of the physical condition (data value, or area from pressure)
-    pub datum: f64,
-    /// interpolation weights of the datum (`BcData::weights` of step n; unused without data)
-    pub wts: (usize, f64),
-}
-
-/// The compatibility condition of one end (docs/model.md §4): the outgoing
-/// pseudo-characteristic extrapolated from `U^n`, `l_out . U^{n+1} = l_out . e`, with
-/// `l_out = (-lam_o, 1)` the left eigenvector of the outgoing speed `lam_c`.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Compat {
-    /// the outgoing speed (`lambda2` at z = 0, `lambda1` at z = L)
-    pub lam_c: f64,
-    /// the other speed (`l_out = (-lam_o, 1)`)
-    pub lam_o: f64,
-    /// the extrapolated state
-    pub e: Vector2<f64>,
-}
-
-/// [`Compat`] of `side` from the state `(a, q)` at step n.
-#[inline]
-pub(crate) fn compat(s: &Setup, side: Side, a: &[f64], q: &[f64]) -> Compat {
-    let (b, nb, h, sigma) = s.side_nodes(side);
-    let x = s.node_input(b, a[b], q[b]);
-    let ch = characteristics(&x, &s.sc);
-    let (lam_c, lam_o) = match side {
-        Side::Inlet => (ch.lambda2, ch.lambda1),
-        Side::Outlet => (ch.lambda1, ch.lambda2),
-    };
-    let ub = Vector2::new(a[b], q[b]);
-    let unb = Vector2::new(a[nb], q[nb]);
-    let e = ub - (sigma * lam_c * s.dt / h) * (unb - ub) - Vector2::new(0.0, s.dt * ch.s2);
-    Compat { lam_c, lam_o, e }
-}
-
-/// Build the boundary system of `side` for step n from the state `(a, q)` at step n (an end
-/// with a condition; junction ends are solved by [`junction`]).
-pub(crate) fn boundary_system(
-    s: &Setup,
-    side: Side,
-    n: usize,
-    a: &[f64],
-    q: &[f64],
-) -> Result<BoundarySystem> {
-    let (b, _, _, _) = s.side_nodes(side);
-    let Compat {
-        lam_c, lam_o, e, ..
-    } = compat(s, side, a, q);
-    let l_out = Vector2::new(-lam_o, 1.0);
-    let bc = s.bc(side);
-    let wts = bc.weights(n);
-    let (row, rhs, datum) = match bc.kind {
-        BcKind::Flux => {
-            let d = bc.value_at(wts);
-            (Vector2::new(0.0, 1.0), d, d)
-        }
-        BcKind::Area => {
-            let d = bc.value_at(wts);
-            (Vector2::new(1.0, 0.0), d, d)
-        }
-        BcKind::Pressure => {
-            let p = bc.value_at(wts);
-            let ab = wall_law::area_from_pressure(p, s.pext, s.a0[b], s.b0[b], s.sc.beta1)
-                .map_err(|base| Tg1dError::WallLaw {
-                    place: side.name(),
-                    step: n + 1,
-                    pressure: p,
-                    beta0: s.b0[b],
-                    base,
-                })?;
-            (Vector2::new(1.0, 0.0), ab, ab)
-        }
-        BcKind::NonReflecting => {
-            let u0 = match side {
-                Side::Inlet => s.u0_in,
-                Side::Outlet => s.u0_out,
-            };
-            let l_in = Vector2::new(-lam_c, 1.0);
-            (l_in, l_in.dot(&Vector2::new(u0[0], u0[1])), 0.0)
-        }
-        BcKind::Windkessel => {
-            let wr = windkessel_row(s, b, a[b], q[b], &bc.wk);
-            (Vector2::new(wr.row_a, wr.row_q), wr.rhs, 0.0)
-        }
-        BcKind::Reflection => {
-            // l_in . (U - U0) = -Rt l_out . (U - U0)
-            let u0 = match side {
-                Side::Inlet => s.u0_in,
-                Side::Outlet => s.u0_out,
-            };
-            let row = Vector2::new(-lam_c, 1.0) + bc.rt * l_out;
-            (row, row.dot(&Vector2::new(u0[0], u0[1])), 0.0)
-        }
-        BcKind::Junction => unreachable!("boundary_system of a junction end"),
-    };
-    let theta = Matrix2::new(row[0], row[1], l_out[0], l_out[1]);
-    let t = Vector2::new(rhs, l_out.dot(&e));
-    Ok(BoundarySystem {
-        theta,
-        t,
-        datum,
-        wts,
-    })
-}
-
-/// The Windkessel row `row_a A^{n+1} + row_q Q^{n+1} = rhs` at the outlet node b (docs/model.md §8,
-/// backward Euler, wall law linearized about `A^n`), with `s = psi'(A^n)`, `P^n = Pext + psi(A^n)`:
-/// `row_a = -(1/R2 + C/dt) s`, `row_q = 1 + R1/R2 + C R1/dt`,
-/// `rhs = (P^n - Pout)/R2 - (1/R2 + C/dt) s A^n + (C R1/dt) Q^n`.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct WindkesselRow {
-    pub row_a: f64,
-    pub row_q: f64,
-    pub rhs: f64,
-    /// psi'(A^n)
-    pub s: f64,
-    /// P^n
-    pub p: f64,
-    /// r^beta1 at A^n
-    pub pw: f64,
-}
-
-#[inline]
-pub(crate) fn windkessel_row(s: &Setup, b: usize, a: f64, q: f64, wk: &[f64; 4]) -> WindkesselRow {
-    let [r1, c, r2, p_out] = *wk;
-    let b1 = s.sc.beta1;
-    let pw = wall_law::pow_b1(a / s.a0[b], b1);
-    let sl = s.b0[b] * b1 * pw / a;
-    let p = s.pext + s.b0[b] * (pw - 1.0);
-    let g1 = 1.0 / r2 + c / s.dt;
-    WindkesselRow {
-        row_a: -g1 * sl,
-        row_q: 1.0 + r1 / r2 + c * r1 / s.dt,
-        rhs: (p - p_out) / r2 - g1 * sl * a + (c * r1 / s.dt) * q,
-        s: sl,
-        p,
-        pw,
-    }
-}
-
-/// Jacobian of [`windkessel_row`]: rows `(row_a, row_q, rhs)`, columns
-/// `(A^n, Q^n, A0_b, beta0_b, beta1, R1, C, R2)`.
-pub(crate) fn windkessel_row_jac(
-    s: &Setup,
-    b: usize,
-    a: f64,
-    q: f64,
-    wk: &[f64; 4],
-) -> (WindkesselRow, [[f64; 8]; 3]) {
-    let w = windkessel_row(s, b, a, q, wk);
-    let [r1, c, r2, p_out] = *wk;
-    let (a0, b0, b1, dt) = (s.a0[b], s.b0[b], s.sc.beta1, s.dt);
-    let (sl, pw, p) = (w.s, w.pw, w.p);
-    let lr = (a / a0).ln();
-    let g1 = 1.0 / r2 + c / dt;
-    // derivatives of s and P with respect to (A, A0, beta0, beta1)
-    let ds = [
-        sl * (b1 - 1.0) / a,
-        -b1 * sl / a0,
-        sl / b0,
-        sl * (1.0 / b1 + lr),
-    ];
-    let dp = [sl, -b0 * b1 * pw / a0, pw - 1.0, b0 * pw * lr];
-    let mut j = [[0.0; 8]; 3];
-    // row_a = -g1 s
-    j[0][0] = -g1 * ds[0];
-    j[0][2] = -g1 * ds[1];
-    j[0][3] = -g1 * ds[2];
-    j[0][4] = -g1 * ds[3];
-    j[0][6] = -sl / dt;
-    j[0][7] = sl / (r2 * r2);
-    // row_q = 1 + R1/R2 + C R1/dt
-    j[1][5] = 1.0 / r2 + c / dt;
-    j[1][6] = r1 / dt;
-    j[1][7] = -r1 / (r2 * r2);
-    // rhs = (P - Pout)/R2 - g1 s A + (C R1/dt) Q
-    j[2][0] = dp[0] / r2 - g1 * (sl + a * ds[0]);
-    j[2][1] = c * r1 / dt;
-    j[2][2] = dp[1] / r2 - g1 * a * ds[1];
-    j[2][3] = dp[2] / r2 - g1 * a * ds[2];
-    j[2][4] = dp[3] / r2 - g1 * a * ds[3];
-    j[2][5] = c * q / dt;
-    j[2][6] = -sl * a / dt + r1 * q / dt;
-    j[2][7] = -(p - p_out) / (r2 * r2) + sl * a / (r2 * r2);
-    (w, j)
-}
-
-/// Solve a 2x2 system by Cramer's rule (the determinant is `lambda1 - lambda2` or a single
-/// eigenvalue for the conditions of docs/model.md §4: never 0 for subcritical flow).
-#[inline]
-pub(crate) fn solve2x2(m: &Matrix2<f64>, r: &Vector2<f64>) -> Vector2<f64> {
-    let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
-    Vector2::new(
-        (r[0] * m[(1, 1)] - m[(0, 1)] * r[1]) / det,
-        (m[(0, 0)] * r[1] - m[(1, 0)] * r[0]) / det,
-    )
-}
-
-/// `m^{-T} r`.
-#[inline]
-pub(crate) fn solve2x2_transpose(m: &Matrix2<f64>, r: &Vector2<f64>) -> Vector2<f64> {
-    solve2x2(&m.transpose(), r)
-}
-
 /// Kernel pass: F, B, H, B_U at every node of `U^n`, with the checks of every step.
 #[inline]
 pub(crate) fn kernel_pass(
@@ -795,6 +626,26 @@ pub(crate) fn kernel_pass(
     a: &[f64],
     q: &[f64],
 ) -> Result<()> {
+    if !kernel_pass_checked(&s.kernel_consts(), ws, a, q, s.n) {
+        for i in 0..s.n {
+            if !s.kernel_ok(i, a[i], q[i], ws.h21[i]) {
+                return Err(s.diagnose_state(step, i, a, q));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The kernel pass of the `n` nodes of `(a, q)` with constants `kc` into `ws`; whether every
+/// node passed the checks (the caller diagnoses a failure).
+#[inline]
+pub(crate) fn kernel_pass_checked(
+    kc: &KernelConsts,
+    ws: &mut Workspace,
+    a: &[f64],
+    q: &[f64],
+    n: usize,
+) -> bool {
     let out = KernelOut {
         k: [
             &mut ws.f2,
@@ -806,19 +657,11 @@ pub(crate) fn kernel_pass(
         ],
         keep: None,
     };
-    let ok = if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, false>(s, out, a, q, 0..s.n)
+    if kc.beta1 == 0.5 {
+        kernel_pass_with::<SqrtPow, false>(kc, out, a, q, 0..n)
     } else {
-        kernel_pass_with::<GeneralPow, false>(s, out, a, q, 0..s.n)
-    };
-    if !ok {
-        for i in 0..s.n {
-            if !s.kernel_ok(i, a[i], q[i], ws.h21[i]) {
-                return Err(s.diagnose_state(step, i, a, q));
-            }
-        }
+        kernel_pass_with::<GeneralPow, false>(kc, out, a, q, 0..n)
     }
-    Ok(())
 }
 
 /// [`kernel_pass`] on nodes `i0..i1` only, node `i0 + j`'s values at index j of `out`
@@ -834,10 +677,11 @@ pub(crate) fn kernel_pass_range(
     i0: usize,
     i1: usize,
 ) {
+    let kc = s.kernel_consts();
     if s.sc.beta1 == 0.5 {
-        kernel_pass_with::<SqrtPow, true>(s, out, a, q, i0..i1);
+        kernel_pass_with::<SqrtPow, true>(&kc, out, a, q, i0..i1);
     } else {
-        kernel_pass_with::<GeneralPow, true>(s, out, a, q, i0..i1);
+        kernel_pass_with::<GeneralPow, true>(&kc, out, a, q, i0..i1);
     }
 }
 
@@ -850,15 +694,15 @@ pub(crate) struct KernelOut<'a> {
 
 #[inline(always)]
 fn kernel_pass_with<P: PowB1, const KEEP: bool>(
-    s: &Setup,
+    kc: &KernelConsts,
     out: KernelOut<'_>,
     a: &[f64],
     q: &[f64],
     r: std::ops::Range<usize>,
 ) -> bool {
     let n = r.len();
-    let (al, kr, b1) = (s.sc.alpha, s.sc.kr, s.sc.beta1);
-    let c = &s.nc;
+    let (al, kr, b1) = (kc.alpha, kc.kr, kc.beta1);
+    let c = kc.nc;
     let mut ok = true;
     let (a, q) = (&a[r.clone()], &q[r.clone()]);
     let (c_inv_a0, c_k, c_g, c_ca, c_cb, c_e1) = (
@@ -869,7 +713,7 @@ fn kernel_pass_with<P: PowB1, const KEEP: bool>(
         &c.cb[r.clone()],
         &c.e1[r.clone()],
     );
-    let lim = &s.lim_h[r];
+    let lim = &kc.lim[r];
     let [f2, b2, h21s, h22, bu21, bu22] = out.k;
     let (f2, b2, h21s, h22, bu21, bu22) = (
         &mut f2[..n],
@@ -999,9 +843,13 @@ pub(crate) fn element<T: Real>(
 /// carried to the next block.
 #[inline]
 pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) {
-    let n = s.n;
+    assemble_rhs_with(&s.elem_geom(), ws, a, q, s.n);
+}
+
+/// [`assemble_rhs`] of `n` nodes with element geometry `g` (`n - 1` elements).
+#[inline]
+pub(crate) fn assemble_rhs_with(g: &ElemGeom, ws: &mut Workspace, a: &[f64], q: &[f64], n: usize) {
     let m = n - 1;
-    let dt = s.dt;
     // every array sliced to the node count once: no bounds checks in the loop
     let (a, q) = (&a[..n], &q[..n]);
     let Workspace {
@@ -1025,11 +873,11 @@ pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) 
     };
     let (ra, rq) = (&mut ra[..n], &mut rq[..n]);
     let g = ElemGeom {
-        dt,
-        h: &s.h[..m],
-        ih: &s.ih[..m],
-        h3: &s.h3[..m],
-        h6: &s.h6[..m],
+        dt: g.dt,
+        h: &g.h[..m],
+        ih: &g.ih[..m],
+        h3: &g.h3[..m],
+        h6: &g.h6[..m],
     };
     // the right-node parts of the previous element
     let (mut ca, mut cq) = (0.0, 0.0);
@@ -1211,9 +1059,11 @@ pub fn simulate_setup(s: &Setup, every: usize) -> Result<Trajectory> {
 
 #[cfg(test)]
 mod tests {
+    use super::boundary::windkessel_row;
     use super::*;
     use crate::mesh::Mesh;
     use crate::model::{Series, Vessel, Windkessel};
+    use crate::wall_law;
 
     fn problem(beta1: f64, outlet: Condition) -> Problem {
         let mesh = Mesh::from_nodes(vec![0.0, 0.3, 0.55, 0.9, 1.2]).unwrap();
