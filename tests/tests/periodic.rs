@@ -94,7 +94,10 @@ fn dp_max(p: &NetProblem, a: &NetTrajectory, b: &NetTrajectory) -> Vec<f64> {
     (0..p.network.len())
         .map(|v| {
             let ves = p.network.vessel(v);
-            let (pa, pb) = (ves.pressure_rows(&a.area[v]), ves.pressure_rows(&b.area[v]));
+            let (pa, pb) = (
+                ves.pressure_rows(&a.area[v]).unwrap(),
+                ves.pressure_rows(&b.area[v]).unwrap(),
+            );
             pa.iter()
                 .zip(&pb)
                 .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
@@ -134,7 +137,11 @@ fn a_bifurcation_with_windkessels_reaches_the_periodic_state() {
         assert!(v.rate.unwrap() < 1.0);
     }
     // the mean pressure of the periodic state is about Q_mean R (R2 of both outlets in parallel)
-    let pr = p.network.vessel(0).pressure_rows(&run.last.area[0]);
+    let pr = p
+        .network
+        .vessel(0)
+        .pressure_rows(&run.last.area[0])
+        .unwrap();
     let n = run.last.n_nodes[0];
     let mean: f64 =
         (0..run.last.t.len() - 1).map(|k| pr[k * n]).sum::<f64>() / (run.last.t.len() - 1) as f64;
@@ -241,8 +248,8 @@ fn per_vessel_diagnostics_are_those_computed_by_hand() {
             let ves = p.network.vessel(v);
             let n = ves.mesh.n_nodes();
             let row = trs[c].t.iter().position(|&t| t == h.dp_t).unwrap();
-            let pa = ves.pressure_rows(&trs[c].area[v]);
-            let pb = ves.pressure_rows(&trs[c - 1].area[v]);
+            let pa = ves.pressure_rows(&trs[c].area[v]).unwrap();
+            let pb = ves.pressure_rows(&trs[c - 1].area[v]).unwrap();
             let i = row * n + h.dp_node;
             assert_eq!((pa[i] - pb[i]).abs(), h.dp_max);
             assert_eq!(h.dp_z, ves.mesh.z()[h.dp_node]);

@@ -139,6 +139,22 @@ pub enum Tg1dError {
         /// what failed
         reason: String,
     },
+    /// The caller's [`crate::interrupt::Interrupt`] hook asked the run to stop (Ctrl-C in
+    /// Python, where it raises `KeyboardInterrupt`).
+    #[error("interrupted: the caller asked the run to stop")]
+    Interrupted,
+    /// A large buffer (a trajectory, the snapshots of a gradient) could not be allocated.
+    #[error("out of memory: {what} ({bytes} bytes, {gib:.2} GiB) could not be allocated -- {fix}")]
+    OutOfMemory {
+        /// what was being allocated
+        what: String,
+        /// how many bytes were asked for
+        bytes: usize,
+        /// the same in GiB (for the message)
+        gib: f64,
+        /// what to change
+        fix: String,
+    },
     /// An error inside one vessel of a network.
     #[error("vessel '{vessel}': {source}")]
     InVessel {
@@ -194,6 +210,17 @@ fn num(x: f64) -> String {
 /// Result alias.
 pub type Result<T> = std::result::Result<T, Tg1dError>;
 
+/// An empty vector with room for `n` values, or [`Tg1dError::OutOfMemory`] naming `what` and
+/// `fix` when the system refuses the memory (instead of Rust's abort on allocation failure):
+/// for the buffers whose size the caller chooses (trajectories, snapshots, their pressures).
+pub fn try_vec<T>(n: usize, what: &str, fix: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| {
+        Tg1dError::out_of_memory(what, n.saturating_mul(std::mem::size_of::<T>()), fix)
+    })?;
+    Ok(v)
+}
+
 impl Tg1dError {
     /// Shorthand for an [`Tg1dError::Input`] error.
     pub fn input(name: impl Into<String>, reason: impl Into<String>) -> Self {
@@ -208,6 +235,16 @@ impl Tg1dError {
         Tg1dError::Data {
             name: name.into(),
             reason: reason.into(),
+        }
+    }
+
+    /// Shorthand for a [`Tg1dError::OutOfMemory`] error.
+    pub fn out_of_memory(what: impl Into<String>, bytes: usize, fix: impl Into<String>) -> Self {
+        Tg1dError::OutOfMemory {
+            what: what.into(),
+            bytes,
+            gib: bytes as f64 / (1u64 << 30) as f64,
+            fix: fix.into(),
         }
     }
 

@@ -105,6 +105,10 @@ pub enum Kind {
     NotPeriodic,
     /// `tg1d.Tg1dError` (a variant added to the core after this binding)
     Other,
+    /// Python's `KeyboardInterrupt` (the run was stopped by Ctrl-C: the core's `Interrupted`)
+    Interrupted,
+    /// Python's `MemoryError` (a large buffer could not be allocated: `OutOfMemory`)
+    Memory,
 }
 
 impl Kind {
@@ -122,6 +126,8 @@ impl Kind {
             Kind::Junction => "JunctionError",
             Kind::NotPeriodic => "NotPeriodicError",
             Kind::Other => "Tg1dError",
+            Kind::Interrupted => "KeyboardInterrupt",
+            Kind::Memory => "MemoryError",
         }
     }
 
@@ -139,6 +145,8 @@ impl Kind {
             Kind::Junction => py.get_type::<JunctionError>(),
             Kind::NotPeriodic => py.get_type::<NotPeriodicError>(),
             Kind::Other => py.get_type::<Tg1dError>(),
+            Kind::Interrupted => py.get_type::<pyo3::exceptions::PyKeyboardInterrupt>(),
+            Kind::Memory => py.get_type::<pyo3::exceptions::PyMemoryError>(),
         }
     }
 }
@@ -155,6 +163,8 @@ pub fn kind(e: &CoreError) -> Kind {
         CoreError::WallLaw { .. } => Kind::WallLaw,
         CoreError::Estimation(_) => Kind::Estimation,
         CoreError::Junction { .. } => Kind::Junction,
+        CoreError::Interrupted => Kind::Interrupted,
+        CoreError::OutOfMemory { .. } => Kind::Memory,
         // an error inside one vessel of a network: the class of the error itself
         CoreError::InVessel { source, .. } => kind(source),
         // an error in one cycle of a run to the periodic state: likewise
@@ -265,6 +275,9 @@ pub fn attributes(e: &CoreError) -> Vec<(&'static str, Attr)> {
             ("iterations", Int(*iterations)),
             ("residual", Float(*residual)),
         ],
+        CoreError::OutOfMemory { what, bytes, .. } => {
+            vec![("what", Str(what.clone())), ("bytes", Int(*bytes))]
+        }
         CoreError::InVessel { vessel, source } => {
             let mut a = attributes(source);
             a.push(("vessel", Str(vessel.clone())));
@@ -318,6 +331,8 @@ pub fn to_pyerr_at(e: CoreError, prefix: Option<&str>) -> PyErr {
             Kind::Junction => JunctionError::new_err(msg),
             Kind::NotPeriodic => NotPeriodicError::new_err(msg),
             Kind::Other => Tg1dError::new_err(msg),
+            Kind::Interrupted => pyo3::exceptions::PyKeyboardInterrupt::new_err(msg),
+            Kind::Memory => pyo3::exceptions::PyMemoryError::new_err(msg),
         };
         let value = err.value(py);
         for (name, a) in attributes(&e) {
@@ -338,6 +353,9 @@ pub fn to_pyerr_at(e: CoreError, prefix: Option<&str>) -> PyErr {
 pub enum Error {
     /// a core error (bad input found by the binding is one too: [`input_err`])
     Core(CoreError),
+    /// an argument of the wrong type, found by the binding ([`type_err`]): an `Input` error
+    /// raised as `tg1d.InputTypeError` (an `InputError` that is also a `TypeError`)
+    Type(CoreError),
     /// a Python exception (raised by Python code the binding called, or by pyo3)
     Py(PyErr),
 }
@@ -361,6 +379,7 @@ impl From<Error> for PyErr {
     fn from(e: Error) -> PyErr {
         match e {
             Error::Core(e) => to_pyerr(e),
+            Error::Type(e) => type_pyerr(e, None),
             Error::Py(e) => e,
         }
     }
@@ -372,6 +391,7 @@ impl Error {
     pub fn into_pyerr_at(self, prefix: &str) -> PyErr {
         match self {
             Error::Core(e) => to_pyerr_at(e, Some(prefix)),
+            Error::Type(e) => type_pyerr(e, Some(prefix)),
             Error::Py(e) => e,
         }
     }
@@ -383,10 +403,67 @@ pub fn input_err(name: impl Into<String>, reason: impl Into<String>) -> Error {
     Error::Core(CoreError::input(name, reason))
 }
 
+/// An argument of the wrong type (a str for a flag, an int for a name, a list for a dict...):
+/// the message and attribute of an [`input_err`], raised as `tg1d.InputTypeError`, so that
+/// both `except TypeError` and `except tg1d.InputError` (a `ValueError`) catch it.
+pub fn type_err(name: impl Into<String>, reason: impl Into<String>) -> Error {
+    Error::Type(CoreError::input(name, reason))
+}
+
+static INPUT_TYPE_ERROR: pyo3::sync::PyOnceLock<Py<PyType>> = pyo3::sync::PyOnceLock::new();
+
+/// `tg1d.InputTypeError(InputError, TypeError)`, made once (pyo3's `create_exception!` takes a
+/// single base).
+fn input_type_error(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
+    INPUT_TYPE_ERROR
+        .get_or_try_init(py, || {
+            let bases = pyo3::types::PyTuple::new(
+                py,
+                [
+                    py.get_type::<InputError>().into_any(),
+                    py.get_type::<pyo3::exceptions::PyTypeError>().into_any(),
+                ],
+            )?;
+            let ns = pyo3::types::PyDict::new(py);
+            ns.set_item("__module__", "tg1d")?;
+            ns.set_item(
+                "__doc__",
+                "An argument of the wrong type (an InputError that is also a TypeError).",
+            )?;
+            let cls = py
+                .get_type::<PyType>()
+                .call1(("InputTypeError", bases, ns))?
+                .cast_into::<PyType>()?;
+            Ok(cls.unbind())
+        })
+        .map(|c| c.bind(py))
+}
+
+fn type_pyerr(e: CoreError, prefix: Option<&str>) -> PyErr {
+    Python::attach(|py| {
+        let msg = match prefix {
+            Some(p) => format!("{p}: {e}"),
+            None => e.to_string(),
+        };
+        let made = input_type_error(py).and_then(|cls| {
+            let v = cls.call1((msg,))?;
+            for (name, a) in attributes(&e) {
+                if let Attr::Str(s) = a {
+                    v.setattr(name, s)?;
+                }
+            }
+            Ok(PyErr::from_value(v))
+        });
+        // the class cannot fail to build; should it, the InputError of the same message
+        made.unwrap_or_else(|_| to_pyerr_at(e, prefix))
+    })
+}
+
 /// Register the exception classes in the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("Tg1dError", py.get_type::<Tg1dError>())?;
+    m.add("InputTypeError", input_type_error(py)?)?;
     for k in ALL_KINDS {
         if k != Kind::Other {
             m.add(k.class_name(), k.py_type(py))?;
@@ -395,7 +472,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// Every kind, for registration and tests.
+/// Every kind of tg1d's own classes, for registration and tests (`Interrupted` and `Memory`
+/// raise Python's built-in `KeyboardInterrupt` and `MemoryError`).
 pub const ALL_KINDS: [Kind; 11] = [
     Kind::Input,
     Kind::Data,
@@ -595,6 +673,22 @@ mod tests {
                 err.value(py).to_string(),
                 "invalid input `area`: has shape (2,)"
             );
+        });
+    }
+
+    #[test]
+    fn interrupts_and_memory_errors_raise_the_builtin_classes() {
+        assert_eq!(kind(&CoreError::Interrupted), Kind::Interrupted);
+        let e = CoreError::out_of_memory("a trajectory", 1 << 31, "keep fewer steps");
+        assert_eq!(kind(&e), Kind::Memory);
+        assert!(attributes(&e).contains(&("bytes", Attr::Int(1 << 31))));
+        Python::initialize();
+        Python::attach(|py| {
+            let err = to_pyerr(CoreError::Interrupted);
+            assert!(err.is_instance_of::<pyo3::exceptions::PyKeyboardInterrupt>(py));
+            let err = to_pyerr(e);
+            assert!(err.is_instance_of::<pyo3::exceptions::PyMemoryError>(py));
+            assert!(!err.is_instance_of::<Tg1dError>(py));
         });
     }
 

@@ -4,7 +4,7 @@
 //! (`tg1d_core::optim::estimate_network`, `tg1d_core::optim::batch`).
 
 use crate::convert::{arr1, arr_i8, scalar_or_len, text, type_name};
-use crate::errors::{input_err, Result};
+use crate::errors::{input_err, type_err, Result};
 use crate::estimate::{core_callback, params_dict, trace_dict};
 use crate::gil::detached;
 use crate::network::{net_obs_of, param_of};
@@ -39,7 +39,7 @@ pub(crate) fn net_item_of(
 ) -> Result<NetBatchItem> {
     let obs = net_obs_of(p, obs)?;
     let d = params.cast::<PyDict>().map_err(|_| {
-        input_err(
+        type_err(
             "params",
             format!(
                 "must be a dict \"<vessel>.<name>\" -> (lo, hi); got a {}",
@@ -57,7 +57,7 @@ pub(crate) fn net_item_of(
         Some(x) => Some(
             x.cast::<PyDict>()
                 .map_err(|_| {
-                    input_err(
+                    type_err(
                         "x0",
                         format!(
                             "must be None or a dict \"<vessel>.<name>\" -> start; got a {}",

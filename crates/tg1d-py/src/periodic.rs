@@ -205,7 +205,7 @@ pub(crate) fn periodic(
         let run = run_network_to_periodic_with(&np, &opts, &mut |c| {
             on_cycle(interrupt, progress, tty, &user, c)
         })?;
-        let pr = pressures_of(&run.problem, &run.last);
+        let pr = pressures_of(&run.problem, &run.last)?;
         Ok((run, pr))
     });
     if tty {

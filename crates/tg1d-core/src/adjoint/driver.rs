@@ -8,6 +8,7 @@ use crate::error::{Result, Tg1dError};
 use crate::forward::net::{net_step, NetSetup, NetWorkspace};
 use crate::history::pages::PageBuf;
 use crate::history::{revolve, slots_for_state_bytes, Action, Schedule};
+use crate::interrupt::Ticker;
 use crate::mesh::Mesh;
 use crate::model::Problem;
 use crate::network::NetProblem;
@@ -48,6 +49,8 @@ pub struct GradientRun {
     ops: Vec<(usize, ObsOperator)>,
     schedule: Schedule,
     split: usize,
+    /// checks the caller's interrupt hook every few thousand node-steps
+    ticker: Ticker,
     /// the snapshots, slot k at `[w k, w (k + 1))` with `w` the state length, one allocation
     /// (grown as slots are first filled, in slot order)
     slots: PageBuf,
@@ -240,6 +243,7 @@ impl GradientRun {
             .position(|a| matches!(a, Action::Reverse { .. }))
             .unwrap_or(schedule.actions.len());
         let len = setup.state_len();
+        let ticker = Ticker::new(setup.n_nodes());
         Ok(GradientRun {
             slots: PageBuf::zeros(0),
             stream: false,
@@ -259,6 +263,7 @@ impl GradientRun {
             ops,
             schedule,
             split,
+            ticker,
         })
     }
 
@@ -294,20 +299,30 @@ impl GradientRun {
     /// The snapshot buffer, every slot the schedule uses: the thread's spare buffer when it has
     /// this size (see `history::pages`; every slot is written before it is read), fresh pages
     /// from the system otherwise.
-    fn ensure_slots(&mut self) {
+    fn ensure_slots(&mut self) -> Result<()> {
         let need = self.schedule.max_slots_used * self.work.len();
         if self.slots.len() < need {
             std::mem::replace(&mut self.slots, PageBuf::zeros(0)).give_back();
-            self.slots = PageBuf::take(need);
+            self.slots = PageBuf::try_take(need).ok_or_else(|| {
+                Tg1dError::out_of_memory(
+                    format!(
+                        "the gradient's {} snapshots of the state",
+                        self.schedule.max_slots_used
+                    ),
+                    need.saturating_mul(std::mem::size_of::<f64>()),
+                    "give a smaller memory_budget (the gradient then recomputes states instead of keeping them) or free memory",
+                )
+            })?;
             self.slots_fresh = self.slots.is_fresh();
         }
+        Ok(())
     }
 
-    fn apply_storage(&mut self, act: Action) {
+    fn apply_storage(&mut self, act: Action) -> Result<()> {
         let w = self.work.len();
         match act {
             Action::Store { slot, .. } => {
-                self.ensure_slots();
+                self.ensure_slots()?;
                 match self.cur {
                     None if self.stream => self.slots.stream_from(slot * w, &self.work),
                     None => self.slots[slot * w..(slot + 1) * w].copy_from_slice(&self.work),
@@ -319,6 +334,7 @@ impl GradientRun {
             Action::Restore { slot, .. } => self.cur = Some(slot),
             _ => {}
         }
+        Ok(())
     }
 
     /// Add the observations of state `u` (step k) to the model values.
@@ -367,6 +383,7 @@ impl GradientRun {
 
     fn advance(&mut self, from: usize, to: usize, observe: bool) -> Result<()> {
         for k in from..to {
+            self.ticker.tick()?;
             self.step_once(k, None, observe)?;
         }
         Ok(())
@@ -382,7 +399,7 @@ impl GradientRun {
         self.setup.check_state(0, &self.work)?;
         GradientRun::observe(&mut self.ops, &self.setup, 0, &self.work);
         self.cur = None;
-        self.ensure_slots();
+        self.ensure_slots()?;
         let slots_used = self.schedule.max_slots_used;
         self.stream = self
             .stream_choice
@@ -398,13 +415,14 @@ impl GradientRun {
                             if step == to && self.cur != Some(slot) && !self.stream =>
                         {
                             self.advance(from, to - 1, true)?;
+                            self.ticker.tick()?;
                             self.step_once(to - 1, Some(slot), true)?;
                             idx += 1;
                         }
                         _ => self.advance(from, to, true)?,
                     }
                 }
-                _ => self.apply_storage(act),
+                _ => self.apply_storage(act)?,
             }
             idx += 1;
         }
@@ -500,6 +518,7 @@ impl GradientRun {
             match act {
                 Action::Advance { from, to } => self.advance(from, to, false)?,
                 Action::Reverse { step: k } => {
+                    self.ticker.tick()?;
                     // the state restored two reversals ahead (full history alternates Restore
                     // and Reverse), else the next one, on its way to the caches while this one
                     // runs (see prefetch)
@@ -536,7 +555,7 @@ impl GradientRun {
                     }
                     std::mem::swap(&mut bar, &mut bar_next);
                 }
-                _ => self.apply_storage(act),
+                _ => self.apply_storage(act)?,
             }
         }
         // bar_next now holds the adjoint of U^0
@@ -675,7 +694,9 @@ fn net_misfit(s: &NetSetup, obs: &[(usize, &Observations)]) -> Result<Misfit> {
     let mut un = AVec::zeros(s.state_len());
     let mut nw = NetWorkspace::new(s);
     GradientRun::observe(&mut ops, s, 0, &u);
+    let mut ticker = Ticker::new(s.n_nodes());
     for k in 0..s.n_steps {
+        ticker.tick()?;
         net_step(s, &mut nw, k, &u, &mut un)?;
         std::mem::swap(&mut u, &mut un);
         if ops.iter().any(|(_, op)| op.touches(k + 1)) {

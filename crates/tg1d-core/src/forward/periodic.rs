@@ -344,7 +344,11 @@ pub fn run_network_to_periodic_with(
         })?;
         let pressures: Vec<Vec<f64>> = (0..nv)
             .map(|v| net.vessel(v).pressure_rows(&tr.area[v]))
-            .collect();
+            .collect::<Result<_>>()
+            .map_err(|e| Tg1dError::InCycle {
+                cycle,
+                source: Box::new(e),
+            })?;
         let k = tr.t.len() - 1;
         let mut all_pass = true;
         let mut worst = (0usize, f64::NEG_INFINITY);

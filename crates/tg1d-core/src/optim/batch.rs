@@ -150,10 +150,12 @@ pub fn estimate_jobs<'a>(
 }
 
 fn run_single(it: &BatchItem, opts: &EstimateOptions) -> Result<EstimateResult> {
+    crate::interrupt::check()?;
     estimate(&it.problem, &it.obs, &it.bounds, it.x0.clone(), opts, None)
 }
 
 fn run_network(it: &NetBatchItem, opts: &EstimateOptions) -> Result<NetEstimateResult> {
+    crate::interrupt::check()?;
     estimate_network(
         &it.problem,
         &it.obs_refs(),
@@ -171,8 +173,11 @@ fn run_all<T: Sync, R: Send>(
     threads: Option<usize>,
 ) -> Result<Vec<R>> {
     check_threads(threads)?;
-    let run = |(k, it): (usize, &T)| run(k, it);
-    Ok(match threads {
+    // the caller's interrupt hook on every worker (run_single and run_network check it first:
+    // after a stop, the items not started yet do not start)
+    let hook = crate::interrupt::current();
+    let run = crate::interrupt::handed_on(&hook, |(k, it): (usize, &T)| run(k, it));
+    Ok(crate::interrupt::parallel(|| match threads {
         Some(1) => match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
             Ok(pool) => pool.install(|| items.iter().enumerate().map(run).collect()),
             Err(_) => items.iter().enumerate().map(run).collect(),
@@ -182,7 +187,7 @@ fn run_all<T: Sync, R: Send>(
             Err(_) => items.iter().enumerate().map(run).collect(),
         },
         None => items.par_iter().enumerate().map(run).collect(),
-    })
+    }))
 }
 
 #[cfg(test)]
