@@ -50,6 +50,7 @@
 //! ```
 
 pub mod adjoint;
+pub mod clinical;
 pub mod error;
 pub mod forward;
 pub mod history;

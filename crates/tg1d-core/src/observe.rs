@@ -4,6 +4,7 @@
 //! interpolation in time of the state history; NaN data are measurements not taken
 //! (weight 0).
 
+use crate::clinical::Clinical;
 use crate::error::{Result, Tg1dError};
 use crate::forward::Setup;
 use serde::{Deserialize, Serialize};
@@ -29,6 +30,9 @@ pub struct Observations {
     /// pressure weights per datum (nt x nz)
     #[serde(default)]
     pub weight_pressure: Vec<f64>,
+    /// clinical data of this vessel (cuff pressure, mean flow, flow split; docs/model.md §5.1)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub clinical: Vec<Clinical>,
 }
 
 impl Observations {
@@ -52,9 +56,34 @@ impl Observations {
             weight_flux: expand(weight_flux),
             pressure: None,
             weight_pressure: Vec::new(),
+            clinical: Vec::new(),
         };
         o.check(false)?;
         Ok(o)
+    }
+
+    /// A set of clinical data alone (no waveform: no section, no instant), validated.
+    pub fn clinical_only(items: Vec<Clinical>) -> Result<Observations> {
+        let o = Observations {
+            z: Vec::new(),
+            t: Vec::new(),
+            area: Vec::new(),
+            flux: Vec::new(),
+            weight_area: Vec::new(),
+            weight_flux: Vec::new(),
+            pressure: None,
+            weight_pressure: Vec::new(),
+            clinical: items,
+        };
+        o.check(o.clinical.is_empty())?;
+        Ok(o)
+    }
+
+    /// Add clinical data (docs/model.md §5.1) to the set, validated.
+    pub fn with_clinical(mut self, items: Vec<Clinical>) -> Result<Observations> {
+        self.clinical.extend(items);
+        self.check(false)?;
+        Ok(self)
     }
 
     /// Check everything (the fields are public, and may have been edited or deserialized):
@@ -69,7 +98,8 @@ impl Observations {
     /// measured (the constructors allow it, so that pressure can be added afterwards).
     fn check(&self, require_measured: bool) -> Result<()> {
         let (nz, nt) = (self.z.len(), self.t.len());
-        if nz == 0 || nt == 0 {
+        let waveless = nz == 0 && nt == 0 && !self.clinical.is_empty();
+        if (nz == 0 || nt == 0) && !waveless {
             return Err(Tg1dError::input(
                 "observations",
                 format!(
@@ -141,6 +171,10 @@ impl Observations {
                 .zip(w.iter())
                 .filter(|(d, w)| d.is_finite() && **w > 0.0)
                 .count();
+        }
+        for (k, c) in self.clinical.iter().enumerate() {
+            c.validate(k)?;
+            measured += c.measured();
         }
         if measured == 0 && require_measured {
             return Err(Tg1dError::input(
@@ -277,7 +311,7 @@ pub struct ObsOperator {
 }
 
 /// Snap `x` to the grid point `k` when within `1e-9` of a grid unit.
-fn snap(x: f64) -> (usize, f64) {
+pub(crate) fn snap(x: f64) -> (usize, f64) {
     let k = x.floor();
     let f = x - k;
     if f > 1.0 - 1e-9 {
@@ -299,32 +333,17 @@ impl ObsOperator {
         let n = s.n;
         let mut sec = Vec::with_capacity(nz);
         for (j, &zj) in obs.z.iter().enumerate() {
-            let tol = 1e-9 * (z[n - 1] - z[0]);
-            if zj < z[0] - tol || zj > z[n - 1] + tol {
-                return Err(Tg1dError::input(
+            let at = crate::clinical::locate_section(zj, s).ok_or_else(|| {
+                Tg1dError::input(
                     "observations z",
                     format!(
                         "section {j} at z = {zj} lies outside the vessel [{}, {}] -- measure inside the mesh",
                         z[0],
                         z[n - 1]
                     ),
-                ));
-            }
-            let zc = zj.clamp(z[0], z[n - 1]);
-            let e = z.partition_point(|&v| v <= zc).clamp(1, n - 1) - 1;
-            let (k, f) = snap((zc - z[e]) / s.h[e]);
-            let (e, f) = if f == 0.0 {
-                // on a node: plain sampling
-                let i = e + k;
-                if i == n - 1 {
-                    (n - 2, 1.0)
-                } else {
-                    (i, 0.0)
-                }
-            } else {
-                (e, f)
-            };
-            sec.push((e, f));
+                )
+            })?;
+            sec.push(at);
         }
         let t_end = s.n_steps as f64 * s.dt;
         let mut triples: Vec<(usize, usize, f64)> = Vec::with_capacity(2 * nt);

@@ -4,6 +4,7 @@
 
 use super::step::{reverse_net_step, AdjWorkspace, BarLayout, GradAcc, JunctionBars};
 use super::InputVector;
+use crate::clinical::ClinicalOp;
 use crate::error::{Result, Tg1dError};
 use crate::forward::net::{net_step, NetSetup, NetWorkspace};
 use crate::history::pages::PageBuf;
@@ -46,6 +47,8 @@ pub struct GradientRun {
     setup: NetSetup,
     /// observation sets, each bound to its vessel
     ops: Vec<(usize, ObsOperator)>,
+    /// the clinical terms of every set (docs/model.md §5.1), if any
+    clin: Option<ClinicalOp>,
     schedule: Schedule,
     split: usize,
     /// the snapshots, slot k at `[w k, w (k + 1))` with `w` the state length, one allocation
@@ -152,6 +155,16 @@ fn bind_observations(
         .collect()
 }
 
+/// Bind the clinical data of the observation sets (after [`bind_observations`] checked the
+/// vessels); None when there are none.
+fn bind_clinical(s: &NetSetup, obs: &[(usize, &Observations)]) -> Result<Option<ClinicalOp>> {
+    let sets: Vec<(usize, &[crate::clinical::Clinical])> = obs
+        .iter()
+        .map(|&(v, o)| (v, o.clinical.as_slice()))
+        .collect();
+    ClinicalOp::new(s, &sets)
+}
+
 /// Resolve named observation sets `(vessel name, observations)` of a network problem.
 pub fn resolve_observations<'a>(
     problem: &NetProblem,
@@ -210,6 +223,7 @@ impl GradientRun {
         shapes: Vec<InputVector>,
     ) -> Result<GradientRun> {
         let ops = bind_observations(&setup, obs)?;
+        let clin = bind_clinical(&setup, obs)?;
         let state = setup.state_len() * std::mem::size_of::<f64>();
         // two adjoint states and the schedule (at most 4 actions per step) are held besides
         // the forward states; without a budget, full history when it fits in DEFAULT_BUDGET,
@@ -257,6 +271,7 @@ impl GradientRun {
             shapes,
             setup,
             ops,
+            clin,
             schedule,
             split,
         })
@@ -321,11 +336,21 @@ impl GradientRun {
         }
     }
 
-    /// Add the observations of state `u` (step k) to the model values.
-    fn observe(ops: &mut [(usize, ObsOperator)], s: &NetSetup, k: usize, u: &[f64]) {
+    /// Add the observations of state `u` (step k) to the model values (and to the window
+    /// integrals of the clinical terms).
+    fn observe(
+        ops: &mut [(usize, ObsOperator)],
+        clin: &mut Option<ClinicalOp>,
+        s: &NetSetup,
+        k: usize,
+        u: &[f64],
+    ) {
         for (v, op) in ops.iter_mut() {
             let (a, q) = s.parts(*v, u);
             op.accumulate(k, a, q);
+        }
+        if let Some(c) = clin {
+            c.accumulate(s, k, u);
         }
     }
 
@@ -360,7 +385,7 @@ impl GradientRun {
         }
         if observe {
             let u = working_state(self.cur, &self.slots, &self.work);
-            GradientRun::observe(&mut self.ops, &self.setup, k + 1, u);
+            GradientRun::observe(&mut self.ops, &mut self.clin, &self.setup, k + 1, u);
         }
         Ok(())
     }
@@ -378,9 +403,12 @@ impl GradientRun {
         for (_, op) in self.ops.iter_mut() {
             op.reset();
         }
+        if let Some(c) = &mut self.clin {
+            c.reset();
+        }
         self.work.copy_from_slice(&self.setup.initial());
         self.setup.check_state(0, &self.work)?;
-        GradientRun::observe(&mut self.ops, &self.setup, 0, &self.work);
+        GradientRun::observe(&mut self.ops, &mut self.clin, &self.setup, 0, &self.work);
         self.cur = None;
         self.ensure_slots();
         let slots_used = self.schedule.max_slots_used;
@@ -413,9 +441,11 @@ impl GradientRun {
             let u = working_state(self.cur, &self.slots, &self.work);
             net_step(&self.setup, &mut self.nw, ns - 1, u, &mut self.next)?;
             self.setup.check_state(ns, &self.next)?;
-            GradientRun::observe(&mut self.ops, &self.setup, ns, &self.next);
+            GradientRun::observe(&mut self.ops, &mut self.clin, &self.setup, ns, &self.next);
             self.setup.end_values(&self.next, &mut self.ub_final);
-            if self.ops.iter().any(|(_, op)| op.has_pressure()) {
+            if self.ops.iter().any(|(_, op)| op.has_pressure())
+                || self.clin.as_ref().is_some_and(|c| c.has_pressure())
+            {
                 self.final_state.clear();
                 self.final_state.extend_from_slice(&self.next);
             }
@@ -428,7 +458,7 @@ impl GradientRun {
     }
 
     fn finish(&mut self) -> Result<Misfit> {
-        finish_ops(&self.setup, &mut self.ops)
+        finish_ops(&self.setup, &mut self.ops, self.clin.as_mut())
     }
 
     /// The backward sweep (after [`GradientRun::forward`]): dJ with respect to every input of
@@ -494,6 +524,18 @@ impl GradientRun {
                 &mut g.beta1,
             );
         }
+        if let Some(c) = &self.clin {
+            let ns = self.setup.n_steps;
+            clinical_source(
+                c,
+                &self.setup,
+                &bl,
+                ns,
+                &self.final_state,
+                &mut bar_next,
+                &mut acc,
+            );
+        }
         let mut ub_next = self.ub_final.clone();
         for idx in self.split..self.schedule.actions.len() {
             let act = self.schedule.actions[idx];
@@ -531,6 +573,9 @@ impl GradientRun {
                             let (ab, qb) = bl.parts_mut(*v, &mut bar);
                             let g = &mut acc[*v];
                             op.add_source(k, a, ab, qb, &mut g.a0, &mut g.b0, &mut g.beta1);
+                        }
+                        if let Some(c) = &self.clin {
+                            clinical_source(c, &self.setup, &bl, k, u, &mut bar, &mut acc);
                         }
                         self.setup.end_values(u, &mut ub_next);
                     }
@@ -602,9 +647,37 @@ impl GradientRun {
         self.ops[0].1.model_values()
     }
 
+    /// The model values of the measured clinical terms after [`GradientRun::forward`] (in the
+    /// order of the sets and their items; systolic before diastolic); empty without any.
+    pub fn clinical_values(&self) -> &[f64] {
+        self.clin.as_ref().map_or(&[], |c| c.model_values())
+    }
+
     /// Model values at every observation set after [`GradientRun::forward`].
     pub fn model_values_all(&self) -> Vec<(&[f64], &[f64])> {
         self.ops.iter().map(|(_, op)| op.model_values()).collect()
+    }
+}
+
+/// The clinical terms' sources at step k: `u` the network state of step k (the final state at
+/// `k = Nt`; only pressure sites read it), `bar` the adjoint of U^k.
+fn clinical_source(
+    c: &ClinicalOp,
+    s: &NetSetup,
+    bl: &BarLayout,
+    k: usize,
+    u: &[f64],
+    bar: &mut [f64],
+    acc: &mut [GradAcc],
+) {
+    for (v, g) in acc.iter_mut().enumerate() {
+        let a = if u.is_empty() {
+            &[][..]
+        } else {
+            s.parts(v, u).0
+        };
+        let (ab, qb) = bl.parts_mut(v, bar);
+        c.add_source(v, k, a, ab, qb, &mut g.a0, &mut g.b0, &mut g.beta1);
     }
 }
 
@@ -670,27 +743,34 @@ pub fn misfit_network(problem: &NetProblem, obs: &[(usize, &Observations)]) -> R
 
 fn net_misfit(s: &NetSetup, obs: &[(usize, &Observations)]) -> Result<Misfit> {
     let mut ops = bind_observations(s, obs)?;
+    let mut clin = bind_clinical(s, obs)?;
     let mut u = s.initial();
     s.check_state(0, &u)?;
     let mut un = AVec::zeros(s.state_len());
     let mut nw = NetWorkspace::new(s);
-    GradientRun::observe(&mut ops, s, 0, &u);
+    GradientRun::observe(&mut ops, &mut clin, s, 0, &u);
     for k in 0..s.n_steps {
         net_step(s, &mut nw, k, &u, &mut un)?;
         std::mem::swap(&mut u, &mut un);
-        if ops.iter().any(|(_, op)| op.touches(k + 1)) {
-            GradientRun::observe(&mut ops, s, k + 1, &u);
+        if ops.iter().any(|(_, op)| op.touches(k + 1))
+            || clin.as_ref().is_some_and(|c| c.touches(k + 1))
+        {
+            GradientRun::observe(&mut ops, &mut clin, s, k + 1, &u);
         }
     }
     s.check_state(s.n_steps, &u)?;
-    finish_ops(s, &mut ops)
+    finish_ops(s, &mut ops, clin.as_mut())
 }
 
 /// J of the observation sets once every step is accumulated: one set's own (its messages name
-/// its vessel), or the sums over several sets.
-fn finish_ops(s: &NetSetup, ops: &mut [(usize, ObsOperator)]) -> Result<Misfit> {
+/// its vessel), or the sums over several sets and the clinical terms.
+pub(crate) fn finish_ops(
+    s: &NetSetup,
+    ops: &mut [(usize, ObsOperator)],
+    clin: Option<&mut ClinicalOp>,
+) -> Result<Misfit> {
     let nv = s.n_vessels();
-    if let [(v, op)] = ops {
+    if let ([(v, op)], None) = (&mut *ops, &clin) {
         let v = *v;
         return op.finish().map_err(|e| e.in_vessel(&s.names[v], nv));
     }
@@ -699,5 +779,14 @@ fn finish_ops(s: &NetSetup, ops: &mut [(usize, ObsOperator)]) -> Result<Misfit> 
         num += op.finish_sum();
         den += op.denom();
     }
-    misfit_from_sums(num, den)
+    if let Some(c) = clin {
+        let (cn, cd) = c.finish()?;
+        num += cn;
+        den += cd;
+    }
+    let one = if let [(v, _)] = ops { Some(*v) } else { None };
+    misfit_from_sums(num, den).map_err(|e| match one {
+        Some(v) => e.in_vessel(&s.names[v], nv),
+        None => e,
+    })
 }

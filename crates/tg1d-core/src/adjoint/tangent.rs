@@ -520,6 +520,12 @@ fn run_tangent(
         }
         ops.push((v, ObsOperator::new(o, ns.vessel(v))?, o.nt() * o.nz()));
     }
+    let sets: Vec<(usize, &[crate::clinical::Clinical])> = obs
+        .iter()
+        .map(|&(v, o)| (v, o.clinical.as_slice()))
+        .collect();
+    let mut clin = crate::clinical::ClinicalOp::new(ns, &sets)?;
+    let mut dclin = clin.as_ref().map_or(Vec::new(), |c| c.tangent_buffer());
     let mut u = ns.initial();
     let mut du = AVec::zeros(ns.state_len());
     for v in 0..nv {
@@ -557,7 +563,22 @@ fn run_tangent(
             op.accumulate_into(k, a, da, dq, dpar, dma, dmq, dmp);
         }
     };
+    let observe_clin = |k: usize,
+                        u: &[f64],
+                        du: &[f64],
+                        clin: &mut Option<crate::clinical::ClinicalOp>,
+                        dclin: &mut [f64]| {
+        if let Some(c) = clin {
+            c.accumulate(ns, k, u);
+            let dpar = |v: usize| {
+                let dd = &d[v];
+                (dd.a0.as_slice(), dd.beta0.as_slice(), dd.beta1)
+            };
+            c.accumulate_tangent(ns, k, u, du, dpar, dclin);
+        }
+    };
     observe(0, &u, &du, &mut ops, &mut tans);
+    observe_clin(0, &u, &du, &mut clin, &mut dclin);
     for k in 0..ns.n_steps {
         tangent_net_step(
             ns, &mut ws, &mut dws, &mut sc, &dirs, k, &u, &du, &mut un, &mut dun,
@@ -565,12 +586,18 @@ fn run_tangent(
         std::mem::swap(&mut u, &mut un);
         std::mem::swap(&mut du, &mut dun);
         observe(k + 1, &u, &du, &mut ops, &mut tans);
+        observe_clin(k + 1, &u, &du, &mut clin, &mut dclin);
     }
     ns.check_state(ns.n_steps, &u)?;
     let (mut num, mut den) = (0.0, 0.0);
     for (_, op, _) in ops.iter_mut() {
         num += op.finish_sum();
         den += op.denom();
+    }
+    if let Some(c) = &mut clin {
+        let (cn, cd) = c.finish()?;
+        num += cn;
+        den += cd;
     }
     let misfit = misfit_from_sums(num, den)?;
     let mut out = TangentRun {
@@ -590,6 +617,9 @@ fn run_tangent(
         out.d_area.extend(dma);
         out.d_flux.extend(dmq);
         out.d_pressure.extend(dmp);
+    }
+    if let Some(c) = &clin {
+        out.dj += c.tangent_cost(&dclin);
     }
     Ok(out)
 }

@@ -1001,8 +1001,8 @@ mod tests {
     use super::boundary::windkessel_row;
     use super::*;
     use crate::mesh::Mesh;
-    use crate::wall_law;
     use crate::model::{Series, Vessel, Windkessel};
+    use crate::wall_law;
 
     fn problem(beta1: f64, outlet: Condition) -> Problem {
         let mesh = Mesh::from_nodes(vec![0.0, 0.3, 0.55, 0.9, 1.2]).unwrap();
