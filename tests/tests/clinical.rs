@@ -460,8 +460,9 @@ fn checkpointing_and_adding_sets_change_nothing() {
 
 // ---------------------------------------------------------------- the soft maximum's bias
 
-/// A 2 cm vessel with a physiological inflow (100 ml/s half-sine systole of 0.35 s in a 1 s
-/// cycle) into an RCR Windkessel; three cycles.
+/// A 2 cm aortic segment with a physiological inflow (a half-sine systole of 0.35 s peaking
+/// at 400 ml/s, 89 ml/s mean, in a 1 s cycle) into an RCR Windkessel (R1 about the
+/// characteristic impedance, R1 + R2 = 1 mmHg s/ml, C = 1.3 ml/mmHg); four cycles.
 fn physiological(r2: f64) -> Problem {
     let n_el = 8;
     let mesh = Mesh::uniform(0.0, 2.0, n_el).unwrap();
@@ -490,8 +491,8 @@ fn physiological(r2: f64) -> Problem {
         })
         .collect();
     let inlet = Condition::Flux(Series::new("q", ts, q, true).unwrap());
-    let outlet = Condition::Windkessel(Windkessel::new(100.0, 1.5e-3, r2, 5.0 * MMHG).unwrap());
-    Problem::new(vessel, inlet, outlet, 5e-5, 60_000, None).unwrap()
+    let outlet = Condition::Windkessel(Windkessel::new(360.0, 1.0e-3, r2, 5.0 * MMHG).unwrap());
+    Problem::new(vessel, inlet, outlet, 5e-5, 80_000, None).unwrap()
 }
 
 /// `(soft max - true max, soft min - true min)` in mmHg over the last cycle at z = 1.
@@ -501,7 +502,7 @@ fn bias(p: &Problem, sharpness: f64) -> (f64, f64) {
     let i = n / 2;
     let (mut hi, mut lo) = (f64::MIN, f64::MAX);
     for (k, &step) in tr.steps.iter().enumerate() {
-        if step >= 40_000 {
+        if step >= 60_000 {
             let pk = p.vessel.pressure(&tr.area[k * n..(k + 1) * n])[i];
             hi = hi.max(pk);
             lo = lo.min(pk);
@@ -509,7 +510,7 @@ fn bias(p: &Problem, sharpness: f64) -> (f64, f64) {
     }
     let obs = Observations::clinical_only(vec![Clinical::Cuff(CuffPressure {
         z: 1.0,
-        window: (2.0, 3.0),
+        window: (3.0, 4.0),
         systolic: hi,
         diastolic: lo,
         weight_systolic: 1.0,
