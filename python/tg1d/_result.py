@@ -248,7 +248,7 @@ def _given(**options: Any) -> Dict[str, Any]:
 
 def estimate(
     problem: Problem,
-    obs: Union["_tg1d.Observations", Sequence["_tg1d.Observations"]],
+    obs: Union["_tg1d.Observations", "_tg1d.CuffPressure", "_tg1d.MeanFlow", "_tg1d.FlowSplit", Sequence[Any]],
     params: Mapping[str, Any],
     x0: Optional[Union[Mapping[str, Any], np.ndarray]] = None,
     max_iter: int = 100,
@@ -271,9 +271,12 @@ def estimate(
     problem : Problem
         the model, one vessel or a network; its current values are the start unless ``x0``
         says otherwise
-    obs : Observations, or a list of them on a network
-        the measurements; on a network each set names its vessel (``vessel=``) and ``J`` is the
-        sum over the sets
+    obs : Observations, clinical data, or a list of them
+        the measurements: waveforms (:class:`Observations`) and clinical data
+        (:class:`CuffPressure`, :class:`MeanFlow`, :class:`FlowSplit`; docs/model.md §5.1), e.g.
+        ``[flow_waveform, tg1d.CuffPressure(z=1.0, t_window=(2.0, 3.0), systolic=...,
+        diastolic=...)]``; on a network each item names its vessel (``vessel=``) and ``J`` is
+        the sum over them; a single vessel takes at most one :class:`Observations`
     params : dict name -> (lo, hi)
         the parameters to estimate and their bounds; ``lo``/``hi`` are floats or, for the fields
         ``"area0"`` / ``"beta0"``, arrays of shape ``(N+1,)``; ``None`` for no bound. Required:

@@ -223,6 +223,133 @@ class Observations:
     def n_measured(self) -> int: ...
     def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]: ...
 
+DEFAULT_SHARPNESS: float
+"""The default sharpness of the soft maximum / minimum of :class:`CuffPressure`: 10/mmHg (cm²/dyn)."""
+MMHG: float
+"""1 mmHg in dyn/cm² (1333.22)."""
+
+@final
+class CuffPressure:
+    """Cuff systolic and diastolic pressure (dyn/cm²) at section ``z`` of a vessel over the
+    window ``t_window = (t0, t1)`` (one cardiac cycle, say), NaN = not measured.
+
+    The model values are the soft maximum and soft minimum of the site's pressure over the
+    steps of the window, ``(1/k) log(mean_n exp(k P_n))`` with ``k = sharpness`` (``-k`` for
+    the minimum), trapezoid weights in time. They sit inside the true extremes: with the
+    default ``10/mmHg`` about 0.4 mmHg below the systolic and 0.7 mmHg above the diastolic
+    pressure of a 50/16 mmHg pulse (docs/model.md §5.1). The gradient is exact.
+
+    >>> import tg1d
+    >>> c = tg1d.CuffPressure(z=1.0, t_window=(2.0, 3.0), systolic=120 * tg1d.MMHG,
+    ...                       diastolic=80 * tg1d.MMHG, weight_systolic=1e-3, vessel="aorta")
+    >>> c.vessel, c.t_window
+    ('aorta', (2.0, 3.0))
+
+    Give it with the other observations: ``problem.misfit([obs, c])``,
+    ``tg1d.estimate(problem, [obs, c], {...})``.
+    """
+
+    def __new__(
+        cls,
+        z: float,
+        t_window: Tuple[float, float],
+        systolic: Optional[float] = None,
+        diastolic: Optional[float] = None,
+        weight_systolic: Optional[float] = None,
+        weight_diastolic: Optional[float] = None,
+        sharpness: Optional[float] = None,
+        vessel: Optional[str] = None,
+    ) -> CuffPressure: ...
+    @property
+    def z(self) -> float: ...
+    @property
+    def t_window(self) -> Tuple[float, float]: ...
+    @property
+    def systolic(self) -> float: ...
+    @property
+    def diastolic(self) -> float: ...
+    @property
+    def weight_systolic(self) -> float: ...
+    @property
+    def weight_diastolic(self) -> float: ...
+    @property
+    def sharpness(self) -> float: ...
+    @property
+    def vessel(self) -> Optional[str]: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]: ...
+
+@final
+class MeanFlow:
+    """Mean flow (cm³/s) at section ``z`` of a vessel over ``t_window = (t0, t1)``: the
+    trapezoid time average of ``Q`` over the steps of the window (its ends rounded inward to
+    steps), NaN = not measured.
+
+    >>> import tg1d
+    >>> tg1d.MeanFlow(z=0.5, t_window=(2.0, 3.0), value=85.0, weight=0.1).value
+    85.0
+    """
+
+    def __new__(
+        cls,
+        z: float,
+        t_window: Tuple[float, float],
+        value: float,
+        weight: Optional[float] = None,
+        vessel: Optional[str] = None,
+    ) -> MeanFlow: ...
+    @property
+    def z(self) -> float: ...
+    @property
+    def t_window(self) -> Tuple[float, float]: ...
+    @property
+    def value(self) -> float: ...
+    @property
+    def weight(self) -> float: ...
+    @property
+    def vessel(self) -> Optional[str]: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]: ...
+
+@final
+class FlowSplit:
+    """Flow split: the mean flow at ``z`` of ``vessel`` divided by the mean flow at
+    ``reference_z`` of ``reference_vessel`` (None: the same vessel), both over ``t_window``,
+    NaN = not measured. The misfit is ``1/2 weight^2 (fraction_model - fraction)^2``.
+
+    >>> import tg1d
+    >>> s = tg1d.FlowSplit(z=0.5, reference_z=1.0, t_window=(2.0, 3.0), fraction=0.45,
+    ...                    vessel="iliac_L", reference_vessel="aorta")
+    >>> s.fraction, s.reference_vessel
+    (0.45, 'aorta')
+    """
+
+    def __new__(
+        cls,
+        z: float,
+        reference_z: float,
+        t_window: Tuple[float, float],
+        fraction: float,
+        weight: Optional[float] = None,
+        vessel: Optional[str] = None,
+        reference_vessel: Optional[str] = None,
+    ) -> FlowSplit: ...
+    @property
+    def z(self) -> float: ...
+    @property
+    def reference_z(self) -> float: ...
+    @property
+    def t_window(self) -> Tuple[float, float]: ...
+    @property
+    def fraction(self) -> float: ...
+    @property
+    def weight(self) -> float: ...
+    @property
+    def vessel(self) -> Optional[str]: ...
+    @property
+    def reference_vessel(self) -> Optional[str]: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]: ...
+
+_ObsItem = Union[Observations, CuffPressure, MeanFlow, FlowSplit]
+
 @final
 class Misfit:
     def __new__(cls, J: float, J_rel: float, explained: float) -> Misfit: ...
@@ -327,10 +454,10 @@ class Problem:
         memory_budget: Optional[int] = None,
     ) -> Problem: ...
     def simulate(self, every: Optional[int] = None) -> Any: ...
-    def misfit(self, obs: Union[Observations, Sequence[Observations]]) -> Misfit: ...
+    def misfit(self, obs: Union[_ObsItem, Sequence[_ObsItem]]) -> Misfit: ...
     def gradient(
         self,
-        obs: Union[Observations, Sequence[Observations]],
+        obs: Union[_ObsItem, Sequence[_ObsItem]],
         wrt: Optional[Union[str, Sequence[str]]] = None,
         return_stats: Optional[bool] = None,
     ) -> Tuple[Any, ...]: ...
@@ -373,7 +500,7 @@ def _from_json(kind: str, state: str) -> Any: ...
 # `params` names: single-vessel names, or "<vessel>.<name>" on a network
 def estimate(
     problem: Problem,
-    obs: Union[Observations, Sequence[Observations]],
+    obs: Union[_ObsItem, Sequence[_ObsItem]],
     params: Dict[str, Tuple[Any, Any]],
     x0: Optional[Union[Dict[str, Any], _ArrayLike]] = None,
     max_iter: Optional[int] = None,

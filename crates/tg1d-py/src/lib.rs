@@ -5,6 +5,7 @@
 //! (and its simulation), the estimation, the reference problem and its study, saving and
 //! restoring; the conversions, the error type and the GIL helper they share.
 
+mod clinical;
 mod conditions;
 mod convert;
 mod errors;
@@ -53,6 +54,11 @@ fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<network::PyNetwork>()?;
     m.add_class::<network::PyNetSimulation>()?;
     m.add_class::<PyObservations>()?;
+    m.add_class::<clinical::PyCuffPressure>()?;
+    m.add_class::<clinical::PyMeanFlow>()?;
+    m.add_class::<clinical::PyFlowSplit>()?;
+    m.add("DEFAULT_SHARPNESS", tg1d_core::clinical::DEFAULT_SHARPNESS)?;
+    m.add("MMHG", tg1d_core::clinical::MMHG)?;
     m.add_class::<PyMisfit>()?;
     m.add_class::<PySimulation>()?;
     m.add_class::<PyProblem>()?;

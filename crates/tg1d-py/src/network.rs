@@ -365,13 +365,15 @@ pub(crate) fn simulate(py: Python<'_>, p: &NetProblem, every: usize) -> Result<P
     })
 }
 
-/// Observation sets of a network problem: one `tg1d.Observations` or a list of them, each
-/// naming its vessel (`vessel=`; may be omitted for a network of one vessel).
+/// Observation sets of a network problem: one `tg1d.Observations` or clinical datum
+/// (`tg1d.CuffPressure`, `tg1d.MeanFlow`, `tg1d.FlowSplit`), or a list of them, each naming its
+/// vessel (`vessel=`; may be omitted for a network of one vessel). The clinical data of a
+/// vessel form one set of their own (after the waveform sets, in the order given).
 pub(crate) fn net_obs_of(
     p: &NetProblem,
     obj: &Bound<'_, PyAny>,
 ) -> Result<Vec<(usize, Observations)>> {
-    let items: Vec<Bound<'_, PyAny>> = if obj.cast::<PyObservations>().is_ok() {
+    let items: Vec<Bound<'_, PyAny>> = if crate::clinical::is_item(obj) {
         vec![obj.clone()]
     } else {
         obj.try_iter()
@@ -379,7 +381,7 @@ pub(crate) fn net_obs_of(
                 input_err(
                     "obs",
                     format!(
-                        "must be a tg1d.Observations or a list of them; got a {}",
+                        "must be a tg1d.Observations, a clinical datum or a list of them; got a {}",
                         type_name(obj)
                     ),
                 )
@@ -393,29 +395,45 @@ pub(crate) fn net_obs_of(
         ));
     }
     let net = &p.network;
-    items
-        .iter()
-        .enumerate()
-        .map(|(k, o)| {
-            let o = o.cast::<PyObservations>().map_err(|_| {
-                input_err(format!("obs[{k}]"), format!("must be a tg1d.Observations; got a {}", type_name(o)))
-            })?;
-            let o = o.get();
-            let v = match &o.vessel {
-                Some(name) => net.index(name).ok_or_else(|| {
-                    input_err(format!("obs[{k}] vessel"), format!("'{name}' is no vessel of the network (vessels: {})", net.names().collect::<Vec<_>>().join(", ")))
-                })?,
-                None if net.len() == 1 => 0,
-                None => {
-                    return Err(input_err(
-                        format!("obs[{k}]"),
-                        "names no vessel -- give tg1d.Observations(..., vessel=\"<name>\") for a network",
-                    ))
-                }
-            };
-            Ok((v, o.inner.clone()))
-        })
-        .collect()
+    let vessel_of = |k: usize, vessel: &Option<String>| -> Result<usize> {
+        match vessel {
+            Some(name) => net.index(name).ok_or_else(|| {
+                input_err(format!("obs[{k}] vessel"), format!("'{name}' is no vessel of the network (vessels: {})", net.names().collect::<Vec<_>>().join(", ")))
+            }),
+            None if net.len() == 1 => Ok(0),
+            None => Err(input_err(
+                format!("obs[{k}]"),
+                "names no vessel -- give tg1d.Observations(..., vessel=\"<name>\") (or the clinical datum's vessel=) for a network",
+            )),
+        }
+    };
+    let mut sets = Vec::new();
+    let mut clinical: Vec<(usize, Vec<tg1d_core::clinical::Clinical>)> = Vec::new();
+    for (k, o) in items.iter().enumerate() {
+        if let Some((vessel, c)) = crate::clinical::clinical_of(o) {
+            let v = vessel_of(k, &vessel)?;
+            match clinical.iter_mut().find(|(w, _)| *w == v) {
+                Some((_, list)) => list.push(c),
+                None => clinical.push((v, vec![c])),
+            }
+            continue;
+        }
+        let o = o.cast::<PyObservations>().map_err(|_| {
+            input_err(
+                format!("obs[{k}]"),
+                format!(
+                    "must be a tg1d.Observations or a clinical datum; got a {}",
+                    type_name(o)
+                ),
+            )
+        })?;
+        let o = o.get();
+        sets.push((vessel_of(k, &o.vessel)?, o.inner.clone()));
+    }
+    for (v, list) in clinical {
+        sets.push((v, Observations::clinical_only(list)?));
+    }
+    Ok(sets)
 }
 
 pub(crate) fn refs(o: &[(usize, Observations)]) -> Vec<(usize, &Observations)> {

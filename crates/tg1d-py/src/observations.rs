@@ -1,6 +1,6 @@
 //! `tg1d.Observations` (the data) and `tg1d.Misfit` (docs/model.md §5).
 
-use crate::convert::{arr1, arr2, grid, same, scalar_or_grid, type_name, vec1};
+use crate::convert::{arr1, arr2, grid, same, scalar_or_grid, vec1};
 use crate::errors::{input_err, Result};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
@@ -276,15 +276,5 @@ impl PyMisfit {
 }
 
 pub(crate) fn obs_of(obj: &Bound<'_, PyAny>) -> Result<Observations> {
-    Ok(obj
-        .cast::<PyObservations>()
-        .map_err(|_| {
-            input_err(
-                "obs",
-                format!("must be a tg1d.Observations; got a {}", type_name(obj)),
-            )
-        })?
-        .get()
-        .inner
-        .clone())
+    crate::clinical::single_obs_of(obj)
 }
