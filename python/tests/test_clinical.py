@@ -191,3 +191,29 @@ def test_clinical_data_pickle_compare_and_refuse_bad_values():
         p.misfit(tg1d.MeanFlow(z=0.5, t_window=(1.0, 9.0), value=1.0))
     with pytest.raises(tg1d.InputError, match="nothing is measured"):
         p.misfit(tg1d.MeanFlow(z=0.5, t_window=(1.0, 2.0), value=np.nan))
+
+
+def _trapezoid_mean(q, dt):
+    w = np.full(q.shape, dt)
+    w[0] = w[-1] = 0.5 * dt
+    return float(np.sum(w * q) / w.sum())
+
+
+def test_a_network_estimate_takes_clinical_data():
+    truth = tg1d.Problem(bifurcation(), dt=2e-5, n_steps=400)
+    sim = truth.simulate(every=1)
+    lo, hi = 40, 380
+    win = (lo * 2e-5, hi * 2e-5)
+    mean = {}
+    for name, i in (("p", 7), ("c1", 5)):  # a node of each vessel
+        s = sim[name]
+        mean[name] = _trapezoid_mean(s.flux[lo : hi + 1, i], 2e-5)
+        mean[name + "_z"] = float(s.z[i])
+    split = tg1d.FlowSplit(z=mean["c1_z"], reference_z=mean["p_z"], t_window=win,
+                           fraction=mean["c1"] / mean["p"], weight=100.0, vessel="c1", reference_vessel="p")
+    flow = tg1d.MeanFlow(z=mean["p_z"], t_window=win, value=mean["p"], weight=1.0, vessel="p")
+    assert truth.misfit([split, flow]).J < 1e-20
+    start = truth.with_params(**{"c1.r1": 2500.0})
+    res = tg1d.estimate(start, [split, flow], {"c1.r1": (500.0, 5000.0)})
+    assert res.success, res.message
+    assert float(res.params["c1.r1"]) == pytest.approx(1500.0, rel=1e-3)
