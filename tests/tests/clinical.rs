@@ -65,7 +65,22 @@ fn single_terms() -> Vec<(&'static str, Vec<Clinical>)> {
         ("cuff at a node", vec![cuff(2.0, 3.0e4, 2.0e4)]),
         ("mean flow", vec![mean_flow(0.7, 4.0)]),
         ("split in one vessel", vec![split(1.9, None, 0.03, 0.8)]),
+        ("the whole run (steps 0 and Nt in the windows)", whole_run()),
     ]
+}
+
+/// A cuff and a mean flow whose windows are the whole run.
+fn whole_run() -> Vec<Clinical> {
+    let mut c = cuff(1.2, 3.0e4, 2.0e4);
+    let mut m = mean_flow(0.2, 4.0);
+    for w in [&mut c, &mut m] {
+        match w {
+            Clinical::Cuff(x) => x.window = (0.0, T_END),
+            Clinical::MeanFlow(x) => x.window = (0.0, T_END),
+            Clinical::FlowSplit(_) => unreachable!(),
+        }
+    }
+    vec![c, m]
 }
 
 fn random_direction(p: &Problem, seed: u64) -> InputVector {
