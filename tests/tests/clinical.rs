@@ -239,7 +239,10 @@ fn bifurcation() -> NetProblem {
     NetProblem::new(net, DT, N_STEPS, Some(initial)).unwrap()
 }
 
-fn net_terms() -> Vec<(&'static str, Vec<(usize, Vec<Clinical>)>)> {
+/// Clinical items per vessel index.
+type PerVessel = Vec<(usize, Vec<Clinical>)>;
+
+fn net_terms() -> Vec<(&'static str, PerVessel)> {
     vec![
         (
             "cuff on the parent",
@@ -274,7 +277,7 @@ fn net_terms() -> Vec<(&'static str, Vec<(usize, Vec<Clinical>)>)> {
     ]
 }
 
-fn net_sets(items: Vec<(usize, Vec<Clinical>)>) -> Vec<(usize, Observations)> {
+fn net_sets(items: PerVessel) -> Vec<(usize, Observations)> {
     items
         .into_iter()
         .map(|(v, c)| (v, Observations::clinical_only(c).unwrap()))
