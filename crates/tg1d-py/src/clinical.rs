@@ -394,9 +394,63 @@ impl PyFlowSplit {
     }
 }
 
-/// Equal, NaN equal to NaN (a datum not measured equals itself).
+/// Equal field by field, NaN equal to NaN (a datum not measured equals itself).
 fn same_bits(a: &Clinical, b: &Clinical) -> bool {
-    format!("{a:?}") == format!("{b:?}")
+    let eq = |x: &[f64], y: &[f64]| {
+        x.iter()
+            .zip(y)
+            .all(|(u, v)| u == v || (u.is_nan() && v.is_nan()))
+    };
+    match (a, b) {
+        (Clinical::Cuff(x), Clinical::Cuff(y)) => eq(
+            &[
+                x.z,
+                x.window.0,
+                x.window.1,
+                x.systolic,
+                x.diastolic,
+                x.weight_systolic,
+                x.weight_diastolic,
+                x.sharpness,
+            ],
+            &[
+                y.z,
+                y.window.0,
+                y.window.1,
+                y.systolic,
+                y.diastolic,
+                y.weight_systolic,
+                y.weight_diastolic,
+                y.sharpness,
+            ],
+        ),
+        (Clinical::MeanFlow(x), Clinical::MeanFlow(y)) => eq(
+            &[x.z, x.window.0, x.window.1, x.value, x.weight],
+            &[y.z, y.window.0, y.window.1, y.value, y.weight],
+        ),
+        (Clinical::FlowSplit(x), Clinical::FlowSplit(y)) => {
+            x.reference_vessel == y.reference_vessel
+                && eq(
+                    &[
+                        x.z,
+                        x.reference_z,
+                        x.window.0,
+                        x.window.1,
+                        x.fraction,
+                        x.weight,
+                    ],
+                    &[
+                        y.z,
+                        y.reference_z,
+                        y.window.0,
+                        y.window.1,
+                        y.fraction,
+                        y.weight,
+                    ],
+                )
+        }
+        _ => false,
+    }
 }
 
 /// A clinical object's vessel and core datum; None for anything else.
