@@ -438,12 +438,34 @@ fn taylor_remainder_with_the_clinical_terms_falls_with_order_two() {
     let gd = g.dot(&d);
     let mut rems = Vec::new();
     for i in 0..5 {
-        let eps = 0.5 / 2f64.powi(i);
+        let eps = 0.25 / 2f64.powi(i);
         let m = misfit(&perturbed(&p, &d, eps), &obs).unwrap();
         rems.push((m.j - m0.j - eps * gd).abs());
     }
     let rates: Vec<f64> = rems.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
     println!("Taylor remainders {rems:?}, rates {rates:.3?}");
+    for r in &rates {
+        assert!((r - 2.0).abs() <= 0.2, "rates {rates:?}");
+    }
+}
+
+#[test]
+fn taylor_remainder_on_the_bifurcation_falls_with_order_two() {
+    let p = bifurcation();
+    let (_, items) = net_terms().pop().unwrap();
+    let obs = net_sets(items);
+    let o = refs(&obs);
+    let (m0, g, _) = gradient_network(&p, &o, None).unwrap();
+    let d = net_direction(&p, 5);
+    let gd = dot(&g, &d);
+    let mut rems = Vec::new();
+    for i in 0..5 {
+        let eps = 4.0 / 2f64.powi(i);
+        let m = misfit_network(&net_perturbed(&p, &d, eps), &o).unwrap();
+        rems.push((m.j - m0.j - eps * gd).abs());
+    }
+    let rates: Vec<f64> = rems.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    println!("bifurcation: Taylor remainders {rems:?}, rates {rates:.3?}");
     for r in &rates {
         assert!((r - 2.0).abs() <= 0.2, "rates {rates:?}");
     }
