@@ -68,6 +68,7 @@ pub fn identifiability(
     let set = ParamSet::new(problem, params)?;
     let p = set.len();
     check_size(p)?;
+    check_no_clinical(&[obs])?;
     let (wv, sv) = rows_of(&[obs], noise);
     let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
     for j in 0..p {
@@ -97,6 +98,7 @@ pub fn identifiability_network(
     let p = set.len();
     check_size(p)?;
     let sets: Vec<&Observations> = obs.iter().map(|(_, o)| *o).collect();
+    check_no_clinical(&sets)?;
     let (wv, sv) = rows_of(&sets, noise);
     let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
     for j in 0..p {
@@ -134,6 +136,19 @@ pub struct SiteSensitivity {
 
 /// The largest number of parameter components of the dense analysis.
 pub const MAX_COMPONENTS: usize = 2000;
+
+/// The analysis is built on the waveform rows; clinical data (docs/model.md §5.1) have no rows
+/// in it yet, and are refused rather than left out silently.
+fn check_no_clinical(sets: &[&Observations]) -> Result<()> {
+    if sets.iter().any(|o| !o.clinical.is_empty()) {
+        return Err(Tg1dError::input(
+            "obs",
+            "holds clinical data (cuff pressure, mean flow, flow split), which the identifiability \
+             analysis does not use yet -- pass the waveform observations only",
+        ));
+    }
+    Ok(())
+}
 
 fn check_size(p: usize) -> Result<()> {
     if p > MAX_COMPONENTS {
