@@ -62,15 +62,17 @@ pub(crate) struct EndPi {
 /// [`EndPi`] of end `e` at `(a, q)`; `total` adds the dynamic pressure.
 #[inline]
 pub(crate) fn end_pi(e: &EndEq, a: f64, q: f64, rho: f64, total: bool) -> EndPi {
+    // one reciprocal for the three divisions by A (they were a chain of dependent divisions)
+    let ia = 1.0 / a;
     let pw = wall_law::pow_b1(a / e.a0, e.b1);
     let psi = e.b0 * (pw - 1.0);
-    let dpsi = e.b0 * e.b1 * pw / a;
+    let dpsi = e.b0 * e.b1 * pw * ia;
     let (pi, pa, pq) = if total {
-        let u = q / a;
+        let u = q * ia;
         (
             e.pext + psi + 0.5 * rho * u * u,
-            dpsi - rho * u * u / a,
-            rho * u / a,
+            dpsi - rho * u * u * ia,
+            rho * u * ia,
         )
     } else {
         (e.pext + psi, dpsi, 0.0)
@@ -137,11 +139,12 @@ pub(crate) fn newton(
                 });
             }
             pi[m] = p.pi;
-            dpi[m] = p.d;
+            // (kept as 1/D: one division per end and iteration)
+            dpi[m] = 1.0 / p.d;
         }
         for m in 0..k {
             let e = &eqs[m];
-            let c = e.sign * e.mu / dpi[m];
+            let c = e.sign * e.mu * dpi[m];
             num += c * (pi[m] - pi[0]) - e.sign * q[m];
             den += c;
         }
@@ -150,7 +153,7 @@ pub(crate) fn newton(
         let mut t = 1.0;
         let mut halvings = 0;
         loop {
-            let ok = (0..k).all(|m| a[m] + t * (p_star - (pi[m] - pi[0])) / dpi[m] > 0.0);
+            let ok = (0..k).all(|m| a[m] + t * (p_star - (pi[m] - pi[0])) * dpi[m] > 0.0);
             if ok {
                 break;
             }
@@ -166,7 +169,7 @@ pub(crate) fn newton(
         }
         residual = 0.0;
         for m in 0..k {
-            let da = t * (p_star - (pi[m] - pi[0])) / dpi[m];
+            let da = t * (p_star - (pi[m] - pi[0])) * dpi[m];
             a[m] += da;
             residual = f64::max(residual, (da / eqs[m].a0).abs());
         }
