@@ -56,7 +56,7 @@ def test_run_shipped_example(tmp_path):
     src = tg1d.examples.SPEC7.parent
     for f in ("spec7.toml", "inlet_flux.csv", "outlet_pressure.csv", "observations.csv"):
         shutil.copy(src / f, tmp_path / f)
-    r = run_cli("run", str(cfg), "--json")
+    r = run_cli("run", str(cfg), "--json", cwd=tmp_path)  # outputs go to the current directory
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     beta = doc["estimate"]["params"]["beta"]

@@ -34,7 +34,7 @@ from typing import Any, Callable, Dict, Optional
 
 import numpy as np
 
-from . import _tg1d
+from . import _files, _tg1d
 
 __all__ = ["DATA", "FV_VS_3D", "SITES", "PERIOD", "load_data", "build_problem", "run", "errors", "figure"]
 
@@ -237,6 +237,6 @@ def figure(result: Dict[str, Any], path: Path) -> Path:
     fig.suptitle("Boileau et al. 2015, test 4: aortic bifurcation, periodic cycle", fontsize=10)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    _files.savefig(fig, path, 120)
     plt.close(fig)
     return path

@@ -18,13 +18,17 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from . import _tg1d
+from . import _files, _tg1d
 from ._tg1d import Tg1dError
 
 __all__ = ["main"]
 
 #: keys of a demo row in the JSON output, in order (extra keys follow)
 ROW_KEYS = ("sections", "instants", "beta_estim", "J_rel", "explained", "J_fine", "nit", "nfev")
+
+#: the figures of ``tg1d demo`` (tg1d.plots.demo_figures)
+DEMO_FIGURES = ("fig4_area_along_z.png", "fig5_flux_along_z.png", "fig6_midvessel_over_time.png",
+                "fig7_pressure_along_z.png")
 
 
 def _say(msg: str) -> None:
@@ -57,15 +61,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
     args.start = _tg1d.BETA_START if args.start is None else args.start
     args.noise = 0.0 if args.noise is None else args.noise
     args.seed = 0 if args.seed is None else args.seed
+    from . import plots
+
+    figures = not args.no_figures and plots.available()
+    out = _files.prepare_out(Path(args.out), "--out", ("demo.json", "table.txt")
+                             + (DEMO_FIGURES if figures else ()), args.force)
     t0 = time.perf_counter()
     study = run_study(noise=args.noise, seed=args.seed, start=args.start, progress=_say)
     rows = [_demo_row(r) for r in study["rows"]]
     doc = {"rows": rows, "beta_true": study["beta_true"]}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "demo.json").write_text(json.dumps(_jsonable(doc), indent=1))
+    _files.write_text(out / "demo.json", json.dumps(_jsonable(doc), indent=1), args.force)
     table = format_table(rows, study["beta_true"])
-    (out / "table.txt").write_text(table + "\n")
+    _files.write_text(out / "table.txt", table + "\n", args.force)
     if args.json:
         print(json.dumps(_jsonable(doc)))
     else:
@@ -74,9 +81,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.no_figures:
         _say("figures skipped (--no-figures)")
     else:
-        from . import plots
-
-        if not plots.available():
+        if not figures:
             _say("matplotlib is not installed: figures skipped (pip install 'tg1d[plot]')")
         else:
             _say("figures ...")
@@ -114,6 +119,11 @@ def cmd_demo_bifurcation(args: argparse.Namespace) -> int:
         if getattr(args, opt) is not None:
             raise _tg1d.InputError(f"invalid input `--{opt}`: belongs to the SPEC section 7 demo, not to --bifurcation "
                                    "-- remove it")
+    from . import plots
+
+    figures = not args.no_figures and plots.available()
+    out = _files.prepare_out(Path(args.out), "--out", ("bifurcation.json", "bifurcation.txt", "bifurcation_cycle.npz")
+                             + (("bifurcation.png",) if figures else ()), args.force)
     t0 = time.perf_counter()
     _say("Boileau et al. 2015 test 4 (aortic bifurcation): cycles to the periodic state ...")
     res = bifurcation.run(progress=_say)
@@ -124,12 +134,10 @@ def cmd_demo_bifurcation(args: argparse.Namespace) -> int:
         "extrapolations": res["extrapolations"], "h": res["h"], "dt": res["dt"],
         "n_elements": res["n_elements"],
     }
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bifurcation.json").write_text(json.dumps(_jsonable(doc), indent=1))
+    _files.write_text(out / "bifurcation.json", json.dumps(_jsonable(doc), indent=1), args.force)
     table = bifurcation_table(res)
-    (out / "bifurcation.txt").write_text(table + "\n")
-    np.savez(out / "bifurcation_cycle.npz", t=res["t"],
+    _files.write_text(out / "bifurcation.txt", table + "\n", args.force)
+    _files.savez(out / "bifurcation_cycle.npz", args.force, t=res["t"],
              **{f"{s}.{k}": v for s in res["model"] for k, v in zip(("P_kPa", "Q_ml_s"), res["model"][s])},
              **{f"{s}.{k}_3d": v for s in res["ref"] for k, v in zip(("P_kPa", "Q_ml_s"), res["ref"][s])})
     if args.json:
@@ -141,9 +149,7 @@ def cmd_demo_bifurcation(args: argparse.Namespace) -> int:
     if args.no_figures:
         _say("figures skipped (--no-figures)")
     else:
-        from . import plots
-
-        if not plots.available():
+        if not figures:
             _say("matplotlib is not installed: figures skipped (pip install 'tg1d[plot]')")
         else:
             _say(f"wrote {bifurcation.figure(res, out / 'bifurcation.png')}")
@@ -169,13 +175,13 @@ def _network_figure(sim, sites, path: Path) -> Path:
     ax_q.set_xlabel("t (s)")
     ax_p.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    _files.savefig(fig, path, 120)
     plt.close(fig)
     return path
 
 
 def _network_outputs(sim, net, sites, out: Path, summary: Dict[str, Any], save: bool = True,
-                     figures: bool = True) -> None:
+                     figures: bool = True, force: bool = False) -> None:
     """Per-vessel arrays (``simulation.npz``: ``t`` and ``<vessel>.z/area/flux/pressure``) and the
     figure at the sites' midpoints; their paths appended to ``summary["outputs"]``."""
     outputs = summary["outputs"]
@@ -188,7 +194,7 @@ def _network_outputs(sim, net, sites, out: Path, summary: Dict[str, Any], save: 
             arrays[f"{name}.flux"] = v.flux
             arrays[f"{name}.pressure"] = v.pressure
         p = out / "simulation.npz"
-        np.savez(p, **arrays)
+        _files.savez(p, force, **arrays)
         outputs.append(str(p))
     if figures:
         from . import plots
@@ -200,7 +206,7 @@ def _network_outputs(sim, net, sites, out: Path, summary: Dict[str, Any], save: 
 
 
 def _finish(args: argparse.Namespace, out: Path, summary: Dict[str, Any], t0: float) -> int:
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    _files.write_text(out / "summary.json", json.dumps(_jsonable(summary), indent=1), args.force)
     summary["outputs"].append(str(out / "summary.json"))
     if args.json:
         print(json.dumps(_jsonable(summary)))
@@ -219,21 +225,32 @@ def _finish(args: argparse.Namespace, out: Path, summary: Dict[str, Any], t0: fl
     return 0
 
 
-def _out_dir(given: Optional[str], default: Path) -> Path:
-    out = Path(given) if given else default
-    if out.exists() and not out.is_dir():
-        raise _tg1d.InputError(f"invalid input `--out`: {out} exists and is not a directory")
-    return out
+def _out_dir(args: argparse.Namespace, default: Path, names: List[str]) -> Path:
+    """The output directory checked and made, before any work: ``--out`` (any directory, not a
+    symlink) or the configuration's (inside the current directory, no symlink on the way); no
+    output in it exists unless ``--force``."""
+    if args.out:
+        return _files.prepare_out(Path(args.out), "--out", names, args.force)
+    return _files.prepare_out(default, "output.dir", names, args.force, inside_cwd=True)
+
+
+def _figures_wanted(flag: bool) -> bool:
+    from . import plots
+
+    return flag and plots.available()
+
+
+def _save_result(res, out: Path, force: bool) -> List[str]:
+    base = out / "result"
+    for suffix in (".json", ".npz"):
+        _files.check_target(base.with_suffix(suffix), force)
+    return [str(p) for p in res.save(base)]
 
 
 def _initial_from(path: str, net) -> Dict[str, Any]:
     """A network's initial state from an ``.npz`` of ``<name>.area`` / ``<name>.flux`` arrays
     (``periodic_state.npz`` of ``tg1d run --periodic``)."""
-    try:
-        data = np.load(path)
-    except (OSError, ValueError) as e:
-        raise _tg1d.InputError(f"invalid input `--initial`: cannot read {path} ({e}) -- give the "
-                               "periodic_state.npz a run with --periodic wrote") from None
+    data = _files.load_npz(path, "--initial")
     init = {}
     for name in net.names:
         if f"{name}.area" not in data or f"{name}.flux" not in data:
@@ -243,14 +260,14 @@ def _initial_from(path: str, net) -> Dict[str, Any]:
     return init
 
 
-def _periodic_summary(res, out: Path, summary: Dict[str, Any]) -> None:
+def _periodic_summary(res, out: Path, summary: Dict[str, Any], force: bool = False) -> None:
     """``periodic_state.npz`` (the state to restart from) and the report into the summary."""
     p = out / "periodic_state.npz"
     state = {}
     for name, (a, q) in res.initial.items():
         state[f"{name}.area"] = a
         state[f"{name}.flux"] = q
-    np.savez(p, **state)
+    _files.savez(p, force, **state)
     summary["outputs"].append(str(p))
     rows = []
     for name, r in res.report.items():
@@ -271,10 +288,10 @@ def cmd_run_network(args: argparse.Namespace) -> int:
     """``tg1d run MODEL.yaml``: an openBF network, simulated (or run to its periodic state with
     ``--periodic``); per-vessel results and a figure."""
     t0 = time.perf_counter()
-    out = _out_dir(args.out, Path("tg1d-run-out"))
     if args.periodic and args.cycles is not None:
         raise _tg1d.InputError("invalid input `--cycles`: --periodic runs as many cycles as the periodic "
                                "state needs -- give --max-cycles instead")
+    _files.read_bytes(args.config, "config", _files.CONFIG_LIMIT)  # a regular file of bounded size
     problem = _tg1d.load_openbf(args.config, dt=args.dt, n_cycles=1 if args.periodic else args.cycles)
     net = problem.network
     if args.initial:
@@ -284,21 +301,23 @@ def cmd_run_network(args: argparse.Namespace) -> int:
     for s in sites:
         if s not in net.names:
             raise _tg1d.InputError(f"invalid input `--sites`: '{s}' is no vessel of the model")
+    names = ["simulation.npz", "summary.json"] + (["sites.png"] if _figures_wanted(True) else []) \
+        + (["periodic_state.npz"] if args.periodic else [])
+    out = _out_dir(args, Path("tg1d-run-out"), names)
     _say(f"{args.config}: {len(net)} vessels, {len(net.junctions)} junctions, dt = {problem.dt:.3e} s, "
          + (f"{problem.n_steps} steps per cycle, to the periodic state" if args.periodic
             else f"{problem.n_steps} steps ({problem.t_end:.3f} s)"))
-    out.mkdir(parents=True, exist_ok=True)
     summary: Dict[str, Any] = {"model": str(args.config), "vessels": net.names, "dt": problem.dt,
                                "n_steps": problem.n_steps, "outputs": []}
     if not args.periodic:
         every = args.every if args.every else max(1, problem.n_steps // 2000)
         sim = problem.simulate(every=every)
-        _network_outputs(sim, net, sites, out, summary)
+        _network_outputs(sim, net, sites, out, summary, force=args.force)
         return _finish(args, out, summary, t0)
     res = problem.periodic(tol_mmhg=args.tol_mmhg, rtol=args.rtol, max_cycles=args.max_cycles,
                            every=args.every, progress=True)
-    _network_outputs(res.simulation, net, sites, out, summary)
-    _periodic_summary(res, out, summary)
+    _network_outputs(res.simulation, net, sites, out, summary, force=args.force)
+    _periodic_summary(res, out, summary, force=args.force)
     if not args.json:
         print(res.table(limit=20), end="")
     rc = _finish(args, out, summary, t0)
@@ -306,6 +325,26 @@ def cmd_run_network(args: argparse.Namespace) -> int:
         _say(f"no periodic state: {res.message}")
         return 3
     return rc
+
+
+#: the core's cap on a kept trajectory (tg1d_core::forward::MAX_TRAJECTORY_BYTES)
+MAX_TRAJECTORY_BYTES = 8 * (1 << 30)
+
+
+def _check_every(cfg, problem) -> int:
+    """``[output] simulate_every`` checked by the core's rule before any work (the fit, the first
+    misfit): the kept trajectory, ``n_keep x nodes x 16`` bytes, within the core's 8 GiB."""
+    every = int(cfg.output.get("simulate_every", 10))
+    n = problem.n_steps
+    n_keep = n // every + 1 + (1 if n % every else 0)
+    net = problem.network
+    nodes = sum(v.z.size for v in net.vessels.values()) if net is not None else problem.vessel.z.size
+    need = n_keep * nodes * 16
+    if need > MAX_TRAJECTORY_BYTES:
+        raise _tg1d.InputError(f"invalid input `output.simulate_every` in {cfg.path}: keeping {n_keep} states of "
+                               f"{nodes} nodes needs {need / (1 << 30):.1f} GiB, more than the 8 GiB a simulation "
+                               "may keep -- give a larger simulate_every")
+    return every
 
 
 def _estimate_summary(res) -> Dict[str, Any]:
@@ -338,29 +377,33 @@ def cmd_run_netconfig(args: argparse.Namespace, cfg) -> int:
             raise _tg1d.InputError(f"invalid input `--{opt}`: is an option for openBF models -- set it in the "
                                    f"configuration file instead ([time], [output])")
     t0 = time.perf_counter()
-    out = _out_dir(args.out, cfg.out_dir)
     problem = cfg.build_problem()
     obs = cfg.build_observations()
     net = problem.network
+    kw = cfg.estimate_kwargs()
+    every = _check_every(cfg, problem)
+    save = cfg.output.get("save_simulation", True)
+    figures = _figures_wanted(cfg.output.get("figures", True))
+    names = (["simulation.npz"] if save else []) + (["sites.png"] if figures else []) \
+        + (["result.json", "result.npz"] if kw is not None else []) + ["summary.json"]
+    out = _out_dir(args, cfg.out_dir, names)
     _say(f"{args.config}: {len(net)} vessels, {len(net.junctions)} junctions, dt = {problem.dt:.3e} s, "
          f"{problem.n_steps} steps")
-    out.mkdir(parents=True, exist_ok=True)
     summary: Dict[str, Any] = {"config": str(args.config), "vessels": net.names, "outputs": []}
     fitted = problem
     if obs is not None:
         m = problem.misfit(obs)
         summary["start"] = {"J": m.J, "J_rel": m.J_rel, "explained": m.explained}
         _say(f"observations on {', '.join(o.vessel for o in obs)}; at the start J_rel = {m.J_rel:.3e}")
-    kw = cfg.estimate_kwargs()
     if kw is not None:
         _say(f"estimating {', '.join(kw['params'])} ...")
         res = estimate(problem, obs, callback=_progress, **kw)
         fitted = res.problem
-        summary["outputs"] += [str(p) for p in res.save(out / "result")]
+        summary["outputs"] += _save_result(res, out, args.force)
         summary["estimate"] = _estimate_summary(res)
-    sim = fitted.simulate(every=int(cfg.output.get("simulate_every", 10)))
-    _network_outputs(sim, net, cfg.sites, out, summary, save=cfg.output.get("save_simulation", True),
-                     figures=cfg.output.get("figures", True))
+    sim = fitted.simulate(every=every)
+    _network_outputs(sim, net, cfg.sites, out, summary, save=save, figures=cfg.output.get("figures", True),
+                     force=args.force)
     return _finish(args, out, summary, t0)
 
 
@@ -377,10 +420,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg = cfgmod.load(args.config)
     if getattr(cfg, "is_network", False):
         return cmd_run_netconfig(args, cfg)
-    out = Path(args.out) if args.out else cfg.out_dir
-    out.mkdir(parents=True, exist_ok=True)
     problem = cfg.build_problem()
     obs = cfg.build_observations()
+    kw = cfg.estimate_kwargs()
+    every = _check_every(cfg, problem)
+    save = cfg.output.get("save_simulation", True)
+    figures = obs is not None and _figures_wanted(cfg.output.get("figures", True))
+    names = (["result.json", "result.npz"] if kw is not None else []) + (["simulation.npz"] if save else []) \
+        + (["fit_at_sections.png"] if figures else []) + ["summary.json"]
+    out = _out_dir(args, cfg.out_dir, names)
     _say(f"{args.config}: {problem!r}")
     summary: Dict[str, Any] = {"config": str(args.config), "outputs": []}
     fitted = problem
@@ -388,20 +436,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         m = problem.misfit(obs)
         summary["start"] = {"J": m.J, "J_rel": m.J_rel, "explained": m.explained}
         _say(f"observations: {obs!r}; at the start J_rel = {m.J_rel:.3e}")
-    kw = cfg.estimate_kwargs()
     if kw is not None:
         assert obs is not None  # the config reader requires [observations] for [estimate]
-        names = list(kw["params"])
-        _say(f"estimating {', '.join(names)} ...")
+        _say(f"estimating {', '.join(kw['params'])} ...")
         res = estimate(problem, obs, callback=_progress, **kw)
         fitted = res.problem
-        summary["outputs"] += [str(p) for p in res.save(out / "result")]
+        summary["outputs"] += _save_result(res, out, args.force)
         summary["estimate"] = _estimate_summary(res)
-    every = int(cfg.output.get("simulate_every", 10))
     sim = fitted.simulate(every=every)
-    if cfg.output.get("save_simulation", True):
+    if save:
         p = out / "simulation.npz"
-        np.savez(p, t=sim.t, z=sim.z, area=sim.area, flux=sim.flux, pressure=sim.pressure)
+        _files.savez(p, args.force, t=sim.t, z=sim.z, area=sim.area, flux=sim.flux, pressure=sim.pressure)
         summary["outputs"].append(str(p))
     if cfg.output.get("figures", True) and obs is not None:
         from . import plots
@@ -428,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--noise", type=float, default=None, help="noise level, a fraction of the range (0.01 = 1%%)")
     d.add_argument("--seed", type=int, default=None, help="seed of the noise (default 0)")
     d.add_argument("--no-figures", action="store_true", help="skip the figures")
+    d.add_argument("--force", action="store_true", help="overwrite outputs that exist (never through a symlink)")
     d.set_defaults(func=cmd_demo)
     r = sub.add_parser("run", help="simulate / estimate as a TOML configuration says, or simulate an openBF model")
     r.add_argument("config", help="the TOML file (one vessel: tg1d/examples/spec7.toml; a network: "
@@ -448,7 +494,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--initial", default=None,
                    help="openBF models: start from a periodic_state.npz a --periodic run wrote")
     r.add_argument("--json", action="store_true", help="print one JSON summary")
-    r.add_argument("--out", default=None, help="output directory (default: [output] dir of the config)")
+    r.add_argument("--out", default=None, help="output directory (default: [output] dir of the config, relative to "
+                                               "the current directory; else tg1d-run-out)")
+    r.add_argument("--force", action="store_true", help="overwrite outputs that exist (never through a symlink)")
     r.set_defaults(func=cmd_run)
     return ap
 
@@ -467,6 +515,21 @@ def main(argv: Optional[List[str]] = None) -> int:
     except KeyboardInterrupt:
         print("tg1d: interrupted", file=sys.stderr)
         return 130
+    except MemoryError as e:
+        print(f"tg1d: error: out of memory{': ' + str(e) if str(e) else ''} -- give a smaller problem or free memory",
+              file=sys.stderr)
+        return 1
+    except RecursionError:
+        print("tg1d: error: an input is nested too deep to read (RecursionError)", file=sys.stderr)
+        return 1
+    except UnicodeDecodeError as e:
+        print(f"tg1d: error: a file is not UTF-8 text (byte {e.start}: {e.reason}) -- give a text file",
+              file=sys.stderr)
+        return 1
+    except OSError as e:  # PermissionError, FileExistsError, ENAMETOOLONG, ...
+        name = f"{e.filename}: " if e.filename is not None else ""
+        print(f"tg1d: error: {name}{_files.os_error_message(e)}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,6 +1,10 @@
 """The TOML configuration read by ``tg1d run CONFIG.toml``.
 
-Every error names the key and says what to change. Paths are relative to the config file.
+Every error names the key and says what to change. Data paths are relative to the config file;
+``[output] dir`` is relative to the *current* directory, and may be neither absolute nor climb out
+with ``..`` (a configuration may come from someone else: it writes only below where you run it;
+choose any directory with ``tg1d run --out DIR``). Config files are read up to 4 MiB, data files
+up to 64 MiB, regular files only.
 A complete example ships with the package: ``tg1d/examples/spec7.toml``.
 
 ::
@@ -42,7 +46,7 @@ A complete example ships with the package: ``tg1d/examples/spec7.toml``.
     beta = [1e4, 2e6]
 
     [output]                # optional
-    dir = "tg1d-run-out"
+    dir = "tg1d-run-out"    # relative to the current directory
     figures = true
     simulate_every = 10
 """
@@ -51,6 +55,7 @@ from __future__ import annotations
 
 import csv
 import difflib
+import io
 import math
 import sys
 from dataclasses import dataclass, field
@@ -59,7 +64,7 @@ from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Un
 
 import numpy as np
 
-from . import _tg1d
+from . import _files, _tg1d
 from ._tg1d import InputError
 
 if sys.version_info >= (3, 11):
@@ -150,8 +155,8 @@ class Config:
 
     @property
     def out_dir(self) -> Path:
-        d = Path(self.output.get("dir", "tg1d-run-out"))
-        return d if d.is_absolute() else self.path.parent / d
+        """``[output] dir``, relative to the current directory (default ``tg1d-run-out``)."""
+        return out_dir(self.path, self.output)
 
 
 def build_condition(spec: Dict[str, Any]):
@@ -182,8 +187,18 @@ def build_observations(o: Dict[str, Any], vessel: Optional[str] = None) -> "_tg1
     )
 
 
+def out_dir(path: Path, output: Dict[str, Any]) -> Path:
+    """The output directory of a configuration: ``[output] dir`` (default ``tg1d-run-out``),
+    relative to the *current* directory, never absolute nor climbing out with ``..``."""
+    return _files.check_config_dir(output.get("dir", "tg1d-run-out"), "output.dir", f" in {path}", ConfigError)
+
+
+#: the words a bound may be instead of a number: no bound on that side
+_NO_BOUND = ("none", "inf", "-inf", "+inf")
+
+
 def _bound(x: Any) -> Any:
-    if isinstance(x, str) and x.lower() in ("none", "inf", "-inf"):
+    if isinstance(x, str) and x.lower() in _NO_BOUND:
         return None
     return np.asarray(x, float) if isinstance(x, list) else x
 
@@ -231,29 +246,40 @@ def _number_or_list(path: Path, key: str, v: Any) -> Any:
 
 def _read_columns(path: Path, key: str, file: Path, ncols: int, optional: int = 0) -> np.ndarray:
     """The numeric rows of a CSV file: at least ``ncols`` columns, ``optional`` more kept when
-    present (missing ones NaN)."""
-    if not file.is_file():
-        what = "is a directory, not a file" if file.is_dir() else "does not exist"
-        raise _err(path, key, f"file {file} {what} -- give the path of a CSV file, relative to the config file")
+    present (missing ones NaN). A regular file of at most ``_files.DATA_LIMIT`` bytes; an error
+    names the file, the line and the column, never the content."""
+    where = f" in {path}"
+    if file.suffix.lower() == ".npz":
+        raise _err(path, key, f"{file} is an .npz file: data files are CSV text (a header line allowed) -- "
+                              "write the arrays as columns, e.g. np.savetxt(name, np.column_stack([...]), "
+                              "delimiter=',')")
+    data = _files.read_bytes(file, key, _files.DATA_LIMIT, where, ConfigError)
+    if data[:4] == b"PK\x03\x04":
+        raise _err(path, key, f"{file} is a zip / .npz archive, not CSV text -- write the arrays as CSV columns")
+    text = _files.decode(data, file, key, where, ConfigError)
     rows: List[List[float]] = []
-    try:
-        fh = open(file, newline="")
-    except OSError as e:
-        raise _err(path, key, f"cannot read {file}: {e.strerror} -- check the path and its permissions") from None
-    with fh:
-        for lineno, rec in enumerate(csv.reader(fh), start=1):
-            if not rec or rec[0].lstrip().startswith("#"):
+    for lineno, rec in enumerate(csv.reader(io.StringIO(text, newline="")), start=1):
+        if not rec or rec[0].lstrip().startswith("#"):
+            continue
+        vals = []
+        for col, x in enumerate(rec, start=1):
+            if x.strip() == "":
+                vals.append(math.nan)
                 continue
             try:
-                vals = [float(x) if x.strip() != "" else math.nan for x in rec]
+                vals.append(float(x))
             except ValueError:
-                if not rows:  # a header line
-                    continue
-                raise _err(path, key, f"{file}:{lineno}: not a number in {rec!r}") from None
-            if len(vals) < ncols:
-                raise _err(path, key, f"{file}:{lineno}: expected {ncols} columns, found {len(vals)}")
-            vals = vals[: ncols + optional]
-            rows.append(vals + [math.nan] * (ncols + optional - len(vals)))
+                vals = None  # type: ignore[assignment]
+                break
+        if vals is None:
+            if not rows:  # a header line
+                continue
+            raise _err(path, key, f"{file}:{lineno}:{col}: not a number (column {col} of line {lineno}) -- "
+                                  "give numbers only below the header line")
+        if len(vals) < ncols:
+            raise _err(path, key, f"{file}:{lineno}: expected {ncols} columns, found {len(vals)}")
+        vals = vals[: ncols + optional]
+        rows.append(vals + [math.nan] * (ncols + optional - len(vals)))
     if not rows:
         raise _err(path, key, f"{file} holds no data rows")
     return np.asarray(rows, dtype=float)
@@ -292,11 +318,20 @@ def _series(path: Path, place: str, spec: Dict[str, Any]) -> None:
         for k in ("r1", "c", "r2"):
             if k not in spec:
                 raise _err(path, f"{place}.{k}", f"is missing -- a Windkessel needs r1, c and r2")
-            _number(path, f"{place}.{k}", spec[k], positive=True)
+            x = _number(path, f"{place}.{k}", spec[k])
+            if k == "r1" and x < 0:  # r1 = 0 is a plain RC outlet, as tg1d.Windkessel accepts
+                raise _err(path, f"{place}.{k}", f"must be >= 0; got {x!r}")
+            if k != "r1" and not x > 0:
+                raise _err(path, f"{place}.{k}", f"must be > 0; got {x!r}")
+        if "p_out" in spec:
+            _number(path, f"{place}.p_out", spec["p_out"])
         return
     for k in ("r1", "c", "r2", "p_out"):
         if k in spec:
             raise _err(path, f"{place}.{k}", f"belongs to a Windkessel outlet, not to a {kind} condition -- remove it")
+    if "columns" in spec:
+        raise _err(path, f"{place}.columns", "is not supported: the samples are the file's first two columns (t, value) "
+                                             "-- remove the key and put t and the value first")
     has_file = "file" in spec
     has_inline = "t" in spec or "values" in spec
     if has_file == has_inline:
@@ -372,8 +407,13 @@ def _estimate(path: Path, e: Dict[str, Any], check_name=_check_single_param, exa
         if not isinstance(b, list) or len(b) != 2:
             raise _err(path, key, "must be [lo, hi]")
         for i, x in enumerate(b):
-            if isinstance(x, str) and x.lower() in ("none", "inf", "-inf"):
-                continue
+            if isinstance(x, str):
+                w = x.lower()
+                if w == "none" or (i == 0 and w == "-inf") or (i == 1 and w in ("inf", "+inf")):
+                    continue
+                side = "lower" if i == 0 else "upper"
+                raise _err(path, f"{key}[{i}]", f"{x!r} is no {side} bound -- give a number, \"none\" or "
+                                                f"\"{'-inf' if i == 0 else 'inf'}\" (no {side} bound)")
             _number_or_list(path, f"{key}[{i}]", x)
     if "x0" in e:
         if not isinstance(e["x0"], dict):
@@ -385,9 +425,10 @@ def _estimate(path: Path, e: Dict[str, Any], check_name=_check_single_param, exa
     for k in ("max_iter", "maxcor", "maxls"):
         if k in e:
             _number(path, f"estimate.{k}", e[k], positive=True, integer=True)
-    for k in ("gtol", "ftol"):
+    for k in ("gtol", "ftol"):  # >= 0, as tg1d.estimate (0 = that test off)
         if k in e:
-            _number(path, f"estimate.{k}", e[k], positive=True)
+            if _number(path, f"estimate.{k}", e[k]) < 0:
+                raise _err(path, f"estimate.{k}", f"must be >= 0; got {e[k]!r}")
     if "global_search" in e:
         g = e["global_search"]
         if not (isinstance(g, str) and g.lower() in ("auto", "off")) and not (isinstance(g, int) and not isinstance(g, bool) and g >= 2):
@@ -437,8 +478,10 @@ def _time(path: Path, tm: Dict[str, Any]) -> Dict[str, Any]:
 
 
 def _output(path: Path, out: Dict[str, Any]) -> Dict[str, Any]:
-    if "dir" in out and not isinstance(out["dir"], str):
-        raise _err(path, "output.dir", "must be a string")
+    if "dir" in out:
+        if not isinstance(out["dir"], str):
+            raise _err(path, "output.dir", "must be a string")
+        out_dir(path, out)  # relative, inside the current directory
     for k in ("figures", "save_simulation"):
         if k in out and not isinstance(out[k], bool):
             raise _err(path, f"output.{k}", "must be true or false")
@@ -490,11 +533,14 @@ def load(path: Union[str, Path]) -> Union[Config, "NetConfig"]:
     path = Path(path)
     if tomllib is None:  # pragma: no cover
         raise ConfigError("reading TOML needs Python >= 3.11 or the tomli package: pip install tomli")
-    if not path.exists():
-        raise ConfigError(f"invalid input `config`: {path} does not exist")
+    text = _files.read_text(path, "config", _files.CONFIG_LIMIT, error=ConfigError)
     try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"invalid input `config`: {path} is not valid TOML: {e}") from None
-    return parse(doc, path)
+    except RecursionError:
+        raise ConfigError(f"invalid input `config`: {path} nests arrays or tables too deep to read") from None
+    try:
+        return parse(doc, path)
+    except RecursionError:
+        raise ConfigError(f"invalid input `config`: {path} nests values too deep") from None

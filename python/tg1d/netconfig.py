@@ -3,7 +3,8 @@
 A configuration with ``[vessels.<name>]`` tables (instead of ``[vessel]``) describes a network
 (docs/model.md section 9). Every table is checked, and the network, the problem and the
 observations are built, before any work starts; every error is a :class:`ConfigError` naming the
-file and the key. Paths are relative to the config file. A complete example ships with the
+file and the key. Data paths are relative to the config file; ``[output] dir`` is relative to the
+current directory (never absolute, no ``..``). A complete example ships with the
 package: ``tg1d/examples/bifurcation.toml``.
 
 ::
@@ -78,6 +79,7 @@ from .config import (
     _vessel,
     build_condition,
     build_observations,
+    out_dir,
 )
 
 __all__ = ["NetConfig", "parse_network"]
@@ -133,8 +135,8 @@ class NetConfig:
 
     @property
     def out_dir(self) -> Path:
-        d = Path(self.output.get("dir", "tg1d-run-out"))
-        return d if d.is_absolute() else self.path.parent / d
+        """``[output] dir``, relative to the current directory (default ``tg1d-run-out``)."""
+        return out_dir(self.path, self.output)
 
 
 def _name_list(path: Path, key: str, v: Any, vessels: Dict[str, Any]) -> List[str]:

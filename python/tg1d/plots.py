@@ -11,6 +11,8 @@ from typing import List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from . import _files
+
 __all__ = ["available", "demo_figures", "fit_figures"]
 
 _STYLES = {
@@ -90,7 +92,7 @@ def demo_figures(
         fig.suptitle(title)
         fig.tight_layout()
         p = out / name
-        fig.savefig(p, dpi=dpi)
+        _files.savefig(fig, p, dpi)
         plt.close(fig)
         paths.append(p)
 
@@ -113,7 +115,7 @@ def demo_figures(
     fig.suptitle(f"At mid-vessel, z = {z_mid:g} cm")
     fig.tight_layout()
     p = out / "fig6_midvessel_over_time.png"
-    fig.savefig(p, dpi=dpi)
+    _files.savefig(fig, p, dpi)
     plt.close(fig)
     paths.append(p)
 
@@ -159,6 +161,6 @@ def fit_figures(
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     p = out / "fit_at_sections.png"
-    fig.savefig(p, dpi=dpi)
+    _files.savefig(fig, p, dpi)
     plt.close(fig)
     return [p]
