@@ -133,8 +133,9 @@ def check_config_dir(value: str, key: str, where: str = "", error: type = InputE
     if ".." in p.parts:
         raise error(f"{pre}{value!r} climbs out with '..': a configuration writes only inside the current "
                          "directory -- give a directory below it, or choose any directory with --out")
-    if not p.parts:
-        raise error(f"{pre}is empty -- give a directory name such as \"tg1d-run-out\"")
+    if not value.strip():
+        raise error(f"{pre}is empty -- give a directory name such as \"tg1d-run-out\" (\".\" for the current "
+                    "directory)")
     return p
 
 

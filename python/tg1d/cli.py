@@ -3,6 +3,9 @@
 cycles or to its periodic state).
 
 Results go to stdout (a table, or one JSON object with ``--json``); progress goes to stderr.
+Files go to ``--out DIR`` or the configuration's ``[output] dir`` in the current directory; an
+existing output is overwritten only with ``--force``, never through a symlink, and every check
+(files, outputs, options) runs before the work (the rules: :mod:`tg1d._files`).
 Exit status: 0 done, 1 an error, 2 bad usage, 3 ``--periodic`` stopped at ``--max-cycles``
 before the periodic state (the outputs are written all the same), 130 interrupted.
 """
