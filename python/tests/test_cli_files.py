@@ -83,6 +83,13 @@ def test_a_fifo_as_config_or_data_is_refused_without_blocking(tmp_path):
     cfg = write(tmp_path, BASE + '[observations]\nfile = "obs.csv"\n', "d.toml")
     with pytest.raises(config.ConfigError, match=r"`observations.file`.*obs.csv is a FIFO"):
         config.load(cfg)
+    # an openBF model and the --initial state the same (both opened by the reader on main)
+    os.mkfifo(tmp_path / "m.yaml")
+    assert "FIFO" in one_clean_line(run_cli("run", "m.yaml", cwd=tmp_path, timeout=30))
+    os.mkfifo(tmp_path / "state.npz")
+    model = Path(__file__).resolve().parents[2] / "tests" / "data" / "openbf" / "ibif.yaml"
+    r = run_cli("run", str(model), "--initial", "state.npz", "--out", "o", cwd=tmp_path, timeout=30)
+    assert "`--initial`" in one_clean_line(r) and "FIFO" in r.stderr
 
 
 def test_dev_zero_and_a_directory_are_refused_before_reading(tmp_path):

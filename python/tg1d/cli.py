@@ -518,9 +518,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     except KeyboardInterrupt:
         print("tg1d: interrupted", file=sys.stderr)
         return 130
-    except MemoryError as e:
-        print(f"tg1d: error: out of memory{': ' + str(e) if str(e) else ''} -- give a smaller problem or free memory",
-              file=sys.stderr)
+    except MemoryError as e:  # the core's names what and how much, with its fix
+        text = str(e) if str(e).startswith("out of memory") else \
+            f"out of memory{': ' + str(e) if str(e) else ''} -- give a smaller problem or free memory"
+        print(f"tg1d: error: {text}", file=sys.stderr)
         return 1
     except RecursionError:
         print("tg1d: error: an input is nested too deep to read (RecursionError)", file=sys.stderr)
