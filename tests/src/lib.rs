@@ -2,6 +2,7 @@
 //! ([`hardening`], used by `tests/hardening/`).
 
 pub mod hardening;
+pub mod perturb;
 
 use tg1d_core::model::{Condition, Problem, Series, Vessel};
 use tg1d_core::observe::Observations;

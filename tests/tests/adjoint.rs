@@ -9,6 +9,7 @@
 
 use tg1d_core::adjoint::{gradient, misfit, tangent, InputVector};
 use tg1d_core::model::{Condition, Problem};
+use tg1d_tests::perturb::perturbed;
 use tg1d_tests::{small_observations, small_problem, small_problem_dt, small_problem_n, Ends, Rng};
 
 fn random_direction(p: &Problem, seed: u64) -> InputVector {
@@ -39,40 +40,6 @@ fn random_direction(p: &Problem, seed: u64) -> InputVector {
         ];
     }
     d
-}
-
-fn perturbed(p: &Problem, d: &InputVector, eps: f64) -> Problem {
-    let mut q = p.clone();
-    let v = &mut q.vessel;
-    for i in 0..v.a0.len() {
-        v.a0[i] += eps * d.a0[i];
-        v.beta0[i] += eps * d.beta0[i];
-    }
-    v.beta1 += eps * d.beta1;
-    v.alpha += eps * d.alpha;
-    v.kr += eps * d.kr;
-    let bump = |c: &mut Condition, dv: &[f64]| {
-        if let Condition::Flux(s) | Condition::Pressure(s) | Condition::Area(s) = c {
-            for (x, y) in s.v.iter_mut().zip(dv) {
-                *x += eps * y;
-            }
-        }
-    };
-    bump(&mut q.inlet, &d.inlet);
-    bump(&mut q.outlet, &d.outlet);
-    if let Condition::Windkessel(w) = &mut q.outlet {
-        w.r1 += eps * d.windkessel[0];
-        w.c += eps * d.windkessel[1];
-        w.r2 += eps * d.windkessel[2];
-    }
-    let (mut a, mut f) = p.initial_state();
-    for i in 0..a.len() {
-        a[i] += eps * d.initial_area[i];
-        f[i] += eps * d.initial_flux[i];
-    }
-    q.initial_area = Some(a);
-    q.initial_flux = Some(f);
-    q
 }
 
 const CASES: [(f64, Ends); 6] = [

@@ -14,6 +14,7 @@ use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network};
 use tg1d_core::observe::Observations;
 use tg1d_core::{Mesh, Tg1dError};
+use tg1d_tests::perturb::{net_dot as dot, net_perturbed, perturbed, refs};
 use tg1d_tests::{small_observations, small_problem, Ends, Rng};
 
 const N_STEPS: usize = 300;
@@ -108,36 +109,6 @@ fn random_direction(p: &Problem, seed: u64) -> InputVector {
         ];
     }
     d
-}
-
-fn perturbed(p: &Problem, d: &InputVector, eps: f64) -> Problem {
-    let mut q = p.clone();
-    let v = &mut q.vessel;
-    for i in 0..v.a0.len() {
-        v.a0[i] += eps * d.a0[i];
-        v.beta0[i] += eps * d.beta0[i];
-    }
-    v.beta1 += eps * d.beta1;
-    v.alpha += eps * d.alpha;
-    v.kr += eps * d.kr;
-    if let Condition::Flux(s) = &mut q.inlet {
-        for (x, y) in s.v.iter_mut().zip(&d.inlet) {
-            *x += eps * y;
-        }
-    }
-    if let Condition::Windkessel(w) = &mut q.outlet {
-        w.r1 += eps * d.windkessel[0];
-        w.c += eps * d.windkessel[1];
-        w.r2 += eps * d.windkessel[2];
-    }
-    let (mut a, mut f) = p.initial_state();
-    for i in 0..a.len() {
-        a[i] += eps * d.initial_area[i];
-        f[i] += eps * d.initial_flux[i];
-    }
-    q.initial_area = Some(a);
-    q.initial_flux = Some(f);
-    q
 }
 
 /// Central difference of J along `d` (step h and h/2, Richardson-extrapolated).
@@ -284,10 +255,6 @@ fn net_sets(items: PerVessel) -> Vec<(usize, Observations)> {
         .collect()
 }
 
-fn refs(o: &[(usize, Observations)]) -> Vec<(usize, &Observations)> {
-    o.iter().map(|(v, o)| (*v, o)).collect()
-}
-
 fn net_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
     let mut rng = Rng::new(seed);
     let mut d = InputVector::zeros_for_network(&p.network);
@@ -307,63 +274,6 @@ fn net_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
         dv.initial_flux = (0..n).map(|_| 1e-3 * rng.sym()).collect();
     }
     d
-}
-
-fn net_perturbed(p: &NetProblem, d: &[InputVector], eps: f64) -> NetProblem {
-    let net = &p.network;
-    let mut spec = net.spec().clone();
-    let add =
-        |x: &[f64], y: &[f64]| -> Vec<f64> { x.iter().zip(y).map(|(a, b)| a + eps * b).collect() };
-    let mut initial = Vec::new();
-    for v in 0..net.len() {
-        let (ves, dv) = (net.vessel(v), &d[v]);
-        spec.vessels[v].1 = Vessel::new(
-            ves.mesh.clone(),
-            add(&ves.a0, &dv.a0),
-            add(&ves.beta0, &dv.beta0),
-            ves.beta1 + eps * dv.beta1,
-            ves.alpha + eps * dv.alpha,
-            ves.kr + eps * dv.kr,
-            ves.rho,
-            ves.pext,
-        )
-        .unwrap();
-        let (a, q) = p.initial_state(v);
-        initial.push((add(&a, &dv.initial_area), add(&q, &dv.initial_flux)));
-        let name = net.name(v).to_string();
-        if let Some((_, c)) = spec.inlets.iter_mut().find(|(n, _)| *n == name) {
-            if let Condition::Flux(s) = c.clone() {
-                *c = Condition::Flux(
-                    Series::new("q", s.t.clone(), add(&s.v, &dv.inlet), false).unwrap(),
-                );
-            }
-        }
-        if let Some((_, c)) = spec.outlets.iter_mut().find(|(n, _)| *n == name) {
-            if let Condition::Windkessel(w) = c.clone() {
-                let k = &dv.windkessel;
-                *c = Condition::Windkessel(
-                    Windkessel::new(
-                        w.r1 + eps * k[0],
-                        w.c + eps * k[1],
-                        w.r2 + eps * k[2],
-                        w.p_out,
-                    )
-                    .unwrap(),
-                );
-            }
-        }
-    }
-    NetProblem::new(
-        Network::try_from(spec).unwrap(),
-        p.dt,
-        p.n_steps,
-        Some(initial),
-    )
-    .unwrap()
-}
-
-fn dot(g: &[InputVector], d: &[InputVector]) -> f64 {
-    g.iter().zip(d).map(|(g, d)| g.dot(d)).sum()
 }
 
 #[test]

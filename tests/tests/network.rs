@@ -15,6 +15,7 @@ use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, NetworkSpec};
 use tg1d_core::observe::Observations;
 use tg1d_core::{Mesh, Tg1dError};
+use tg1d_tests::perturb::{net_dot as dot, net_perturbed as perturbed, refs};
 use tg1d_tests::Rng;
 
 const DT: f64 = 2e-5;
@@ -491,70 +492,6 @@ fn direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
     d
 }
 
-/// `p` moved by `eps d` in every input.
-fn perturbed(p: &NetProblem, d: &[InputVector], eps: f64) -> NetProblem {
-    use tg1d_core::forward::Side;
-    let net = &p.network;
-    let mut spec = net.spec().clone();
-    let add =
-        |x: &[f64], y: &[f64]| -> Vec<f64> { x.iter().zip(y).map(|(a, b)| a + eps * b).collect() };
-    let mut initial = Vec::new();
-    for v in 0..net.len() {
-        let (ves, dv) = (net.vessel(v), &d[v]);
-        spec.vessels[v].1 = Vessel::new(
-            ves.mesh.clone(),
-            add(&ves.a0, &dv.a0),
-            add(&ves.beta0, &dv.beta0),
-            ves.beta1 + eps * dv.beta1,
-            ves.alpha + eps * dv.alpha,
-            ves.kr + eps * dv.kr,
-            ves.rho,
-            ves.pext,
-        )
-        .unwrap();
-        let (a, q) = p.initial_state(v);
-        initial.push((add(&a, &dv.initial_area), add(&q, &dv.initial_flux)));
-        let name = net.name(v).to_string();
-        for (side, list, dsamp) in [
-            (Side::Inlet, &mut spec.inlets, &dv.inlet),
-            (Side::Outlet, &mut spec.outlets, &dv.outlet),
-        ] {
-            if let Some((_, c)) = list.iter_mut().find(|(n, _)| *n == name) {
-                let rt_ix = if side == Side::Inlet { 0 } else { 1 };
-                *c = match c.clone() {
-                    Condition::Flux(s) => Condition::Flux(
-                        Series::new("q", s.t.clone(), add(&s.v, dsamp), s.periodic).unwrap(),
-                    ),
-                    Condition::Pressure(s) => Condition::Pressure(
-                        Series::new("p", s.t.clone(), add(&s.v, dsamp), s.periodic).unwrap(),
-                    ),
-                    Condition::Area(s) => Condition::Area(
-                        Series::new("a", s.t.clone(), add(&s.v, dsamp), s.periodic).unwrap(),
-                    ),
-                    Condition::Windkessel(w) => Condition::Windkessel(
-                        Windkessel::new(
-                            w.r1 + eps * dv.windkessel[0],
-                            w.c + eps * dv.windkessel[1],
-                            w.r2 + eps * dv.windkessel[2],
-                            w.p_out,
-                        )
-                        .unwrap(),
-                    ),
-                    Condition::Reflection(rt) => Condition::Reflection(rt + eps * dv.rt[rt_ix]),
-                    c => c,
-                };
-            }
-        }
-    }
-    NetProblem::new(
-        Network::try_from(spec).unwrap(),
-        p.dt,
-        p.n_steps,
-        Some(initial),
-    )
-    .unwrap()
-}
-
 /// Observation sets on every vessel (pressure on the first).
 fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
     let t_end = p.dt * p.n_steps as f64;
@@ -567,14 +504,6 @@ fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
             )
         })
         .collect()
-}
-
-fn refs(o: &[(usize, Observations)]) -> Vec<(usize, &Observations)> {
-    o.iter().map(|(v, o)| (*v, o)).collect()
-}
-
-fn dot(g: &[InputVector], d: &[InputVector]) -> f64 {
-    g.iter().zip(d).map(|(g, d)| g.dot(d)).sum()
 }
 
 #[test]
