@@ -216,3 +216,18 @@ def test_none_options_are_the_cores_rules(spec7, obs33):
                         maxcor=None, maxls=None, regularization=None)
     assert res.n_scan == 0 and res.success
     assert tg1d.estimate(spec7, obs33, params=BETA).n_scan == 16  # "auto" when not given
+
+
+def test_progress_prints_one_line_per_iteration_and_keeps_the_callback(truth, obs33, capsys):
+    p = truth.estimation_problem(2.5e5)
+    seen = []
+    res = tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, global_search="off", max_iter=4,
+                        progress=True, callback=lambda r: seen.append(r.nit))
+    lines = [l for l in capsys.readouterr().err.splitlines() if l.startswith("estimate: iteration")]
+    assert len(lines) == res.nit == len(seen) and seen == list(range(1, res.nit + 1))
+    assert "J = " in lines[-1] and "forward runs" in lines[-1]
+    quiet = tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, global_search="off", max_iter=4)
+    assert "estimate: iteration" not in capsys.readouterr().err
+    assert quiet.x[0] == res.x[0]
+    with pytest.raises(TypeError, match="progress"):
+        tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, progress="yes")

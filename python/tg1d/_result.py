@@ -272,6 +272,7 @@ def estimate(
     global_search: Any = DEFAULT,
     regularization: Any = DEFAULT,
     memory_budget: Optional[int] = DEFAULT,
+    progress: bool = False,
     **unknown: Any,
 ) -> EstimateResult:
     """Estimate parameters of ``problem`` from ``obs`` by a bounded (projected) L-BFGS on the
@@ -328,6 +329,9 @@ def estimate(
     memory_budget : int or None, default the problem's
         bytes the adjoint may keep; None: full history when it fits in 2 GiB, binomial
         checkpointing inside 2 GiB otherwise
+    progress : bool, default False
+        print one line per iteration on ``sys.stderr`` (iteration, objective, projected-gradient
+        norm, forward runs so far); the callback, if any, is still called
 
     Returns
     -------
@@ -339,18 +343,35 @@ def estimate(
     _reject_unknown(unknown, "estimate", OPTIONS)
     if not isinstance(problem, Problem):
         raise InputError(f"invalid input `problem`: must be a tg1d.Problem; got a {type(problem).__name__}")
+    if not isinstance(progress, (bool, np.bool_)):
+        raise _tg1d.InputTypeError(
+            f"invalid input `progress`: must be True or False; got a {type(progress).__name__}")
+    if callback is not None and not callable(callback):
+        raise InputError(f"invalid input `callback`: must be callable; got a {type(callback).__name__}")
     cb = None
-    if callback is not None:
-        if not callable(callback):
-            raise InputError(f"invalid input `callback`: must be callable; got a {type(callback).__name__}")
+    if callback is not None or progress:
 
         def cb(info: dict) -> None:
-            callback(EstimateResult(info))
+            if progress:
+                _progress_line(info)
+            if callback is not None:
+                callback(EstimateResult(info))
 
     options = _given(gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls, global_search=global_search,
                      regularization=regularization, memory_budget=memory_budget)
     raw = _tg1d.estimate(problem, obs, _plain(params), x0=_plain(x0), max_iter=max_iter, callback=cb, **options)
     return EstimateResult(raw)
+
+
+def _progress_line(info: Mapping[str, Any]) -> None:
+    """One line of ``estimate(progress=True)`` on stderr."""
+    import sys
+
+    sys.stderr.write(
+        "estimate: iteration {nit}, J = {fun:.6e}, |projected gradient| = {pg:.3e}, forward runs {nfev}\n".format(
+            nit=info.get("nit"), fun=float(info.get("fun", float("nan"))),
+            pg=float(info.get("pg_norm", float("nan"))), nfev=info.get("nfev")))
+    sys.stderr.flush()
 
 
 def _reject_unknown(unknown: Mapping[str, Any], function: str, known: Sequence[str]) -> None:
