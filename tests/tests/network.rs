@@ -201,6 +201,31 @@ fn a_tapered_network_at_rest_stays_at_rest() {
     }
 }
 
+/// Junction j's largest `abs(sum_m s_m Q_m)` over the kept steps of `tr`, and the largest flux
+/// through any of its ends.
+fn junction_imbalance(
+    net: &Network,
+    tr: &tg1d_core::forward::net::NetTrajectory,
+    j: usize,
+) -> (f64, f64) {
+    let (mut worst, mut scale) = (0.0f64, 0.0f64);
+    for k in 0..tr.t.len() {
+        let mut sum = 0.0;
+        for &(v, side) in net.junction_ends(j) {
+            let n = tr.n_nodes[v];
+            let (i, s) = match side {
+                tg1d_core::forward::Side::Outlet => (n - 1, 1.0),
+                tg1d_core::forward::Side::Inlet => (0, -1.0),
+            };
+            let q = tr.flux[v][k * n + i];
+            sum += s * q;
+            scale = scale.max(q.abs());
+        }
+        worst = worst.max(sum.abs());
+    }
+    (worst, scale)
+}
+
 /// `sum_m s_m Q_m` at every junction and every step, relative to the largest flux there; and
 /// the network's volume (trapezoid) against the time integral (trapezoid) of its boundary fluxes.
 fn junction_and_volume_balance(p: &NetProblem) -> (f64, f64) {
@@ -211,22 +236,8 @@ fn junction_and_volume_balance(p: &NetProblem) -> (f64, f64) {
     for j in 0..net.junctions().len() {
         // relative to the largest flux through the junction over the run (before the wave
         // arrives the fluxes there are round-off, and so is their sum)
-        let (mut sums, mut scale) = (Vec::with_capacity(nk), 0.0f64);
-        for k in 0..nk {
-            let mut sum = 0.0;
-            for &(v, side) in net.junction_ends(j) {
-                let n = tr.n_nodes[v];
-                let (i, s) = match side {
-                    tg1d_core::forward::Side::Outlet => (n - 1, 1.0),
-                    tg1d_core::forward::Side::Inlet => (0, -1.0),
-                };
-                let q = tr.flux[v][k * n + i];
-                sum += s * q;
-                scale = scale.max(q.abs());
-            }
-            sums.push(sum);
-        }
-        worst = worst.max(sums.iter().fold(0.0f64, |m, x| m.max(x.abs())) / scale);
+        let (imbalance, scale) = junction_imbalance(net, &tr, j);
+        worst = worst.max(imbalance / scale);
     }
     let volume = |k: usize| -> f64 {
         (0..net.len())
@@ -1319,7 +1330,7 @@ fn adan56_junctions_conserve_mass_to_round_off() {
     let (mut worst_ac, mut worst_q): (f64, f64) = (0.0, 0.0);
     let mut crossed = 0;
     for j in 0..net.junctions().len() {
-        let (mut sums, mut scale, mut ac) = (Vec::new(), 0.0f64, 0.0f64);
+        let mut ac = 0.0f64;
         for &(v, side) in net.junction_ends(j) {
             let ves = net.vessel(v);
             let b = match side {
@@ -1329,21 +1340,7 @@ fn adan56_junctions_conserve_mass_to_round_off() {
             let c0 = (ves.beta0[b] * ves.beta1 / ves.rho).sqrt();
             ac = ac.max(ves.a0[b] * c0);
         }
-        for k in 0..tr.t.len() {
-            let mut sum = 0.0;
-            for &(v, side) in net.junction_ends(j) {
-                let n = tr.n_nodes[v];
-                let (i, s) = match side {
-                    tg1d_core::forward::Side::Outlet => (n - 1, 1.0),
-                    tg1d_core::forward::Side::Inlet => (0, -1.0),
-                };
-                let q = tr.flux[v][k * n + i];
-                sum += s * q;
-                scale = scale.max(q.abs());
-            }
-            sums.push(sum);
-        }
-        let imb = sums.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let (imb, scale) = junction_imbalance(net, &tr, j);
         worst_ac = worst_ac.max(imb / ac);
         if scale >= 1.0 {
             crossed += 1;
