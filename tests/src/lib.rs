@@ -1,6 +1,7 @@
 //! Shared fixtures of the integration tests, and the harness of the hardening campaigns
 //! ([`hardening`], used by `tests/hardening/`).
 
+pub mod builders;
 pub mod hardening;
 pub mod perturb;
 

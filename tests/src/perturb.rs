@@ -14,6 +14,9 @@ pub fn perturbed(p: &Problem, d: &InputVector, eps: f64) -> Problem {
         v.a0[i] += eps * d.a0[i];
         v.beta0[i] += eps * d.beta0[i];
     }
+    for (g, dg) in v.wall_viscosity.iter_mut().zip(&d.wall_viscosity) {
+        *g += eps * dg;
+    }
     v.beta1 += eps * d.beta1;
     v.alpha += eps * d.alpha;
     v.kr += eps * d.kr;
@@ -61,6 +64,12 @@ pub fn net_perturbed(p: &NetProblem, d: &[InputVector], eps: f64) -> NetProblem 
             ves.rho,
             ves.pext,
         )
+        .unwrap()
+        .with_wall_viscosity(if ves.is_viscous() {
+            add(&ves.wall_viscosity, &dv.wall_viscosity)
+        } else {
+            Vec::new()
+        })
         .unwrap();
         let (a, q) = p.initial_state(v);
         initial.push((add(&a, &dv.initial_area), add(&q, &dv.initial_flux)));

@@ -15,52 +15,11 @@ use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, NetworkSpec};
 use tg1d_core::observe::Observations;
 use tg1d_core::{Mesh, Tg1dError};
+use tg1d_tests::builders::{obs_on, pulse, series, tapered, PEXT};
 use tg1d_tests::perturb::{net_dot as dot, net_perturbed as perturbed, refs};
 use tg1d_tests::Rng;
 
 const DT: f64 = 2e-5;
-
-/// A tapered vessel with varying stiffness on a slightly non-uniform mesh.
-#[allow(clippy::too_many_arguments)]
-fn tapered(len: f64, n_el: usize, a0: (f64, f64), b0: (f64, f64), beta1: f64, pext: f64) -> Vessel {
-    let z: Vec<f64> = (0..=n_el)
-        .map(|i| {
-            let x = i as f64 / n_el as f64;
-            len * (x + 0.03 * (2.0 * std::f64::consts::PI * x).sin())
-        })
-        .collect();
-    let a: Vec<f64> = z.iter().map(|&z| a0.0 + (a0.1 - a0.0) * z / len).collect();
-    let b: Vec<f64> = z
-        .iter()
-        .map(|&z| (b0.0 + (b0.1 - b0.0) * z / len) * (1.0 + 0.05 * (3.0 * z).sin()))
-        .collect();
-    Vessel::new(
-        Mesh::from_nodes(z).unwrap(),
-        a,
-        b,
-        beta1,
-        1.05,
-        0.8,
-        1.0,
-        pext,
-    )
-    .unwrap()
-}
-
-fn series(t_end: f64, f: impl Fn(f64) -> f64) -> Series {
-    let ts: Vec<f64> = (0..=80).map(|k| k as f64 * t_end / 80.0 * 1.0001).collect();
-    let v = ts.iter().map(|&t| f(t)).collect();
-    Series::new("s", ts, v, false).unwrap()
-}
-
-fn pulse(t: f64, width: f64) -> f64 {
-    if t > 0.0 && t < width {
-        let s = (std::f64::consts::PI * t / width).sin();
-        s * s
-    } else {
-        0.0
-    }
-}
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Topo {
@@ -73,8 +32,6 @@ enum Topo {
     /// p1, p2 -> c (two inlets merging)
     Merge,
 }
-
-const PEXT: f64 = 50.0;
 
 /// A network of tapered vessels. `rest`: every datum at rest (zero inflow, pressures at Pext).
 fn network(
@@ -329,28 +286,6 @@ fn single_problem(outlet: Condition) -> Problem {
     let t_end = DT * 300.0;
     let inflow = Condition::Flux(series(t_end, |t| 15.0 * pulse(t, 0.5 * t_end)));
     Problem::new(v, inflow, outlet, DT, 300, None).unwrap()
-}
-
-fn obs_on(z0: f64, z1: f64, t_end: f64, seed: u64, pressure: bool) -> Observations {
-    let zs: Vec<f64> = (0..5)
-        .map(|j| z0 + (z1 - z0) * (0.05 + 0.9 * j as f64 / 4.0))
-        .collect();
-    let ts: Vec<f64> = (0..9)
-        .map(|k| t_end * (0.1 + 0.89 * k as f64 / 8.0))
-        .collect();
-    let mut rng = Rng::new(seed);
-    let m = zs.len() * ts.len();
-    let area: Vec<f64> = (0..m).map(|_| 0.5 + 0.1 * rng.sym()).collect();
-    let flux: Vec<f64> = (0..m)
-        .map(|k| if k == 3 { f64::NAN } else { 5.0 * rng.sym() })
-        .collect();
-    let o = Observations::new(zs, ts, area, flux, vec![1.0], vec![0.1]).unwrap();
-    if pressure {
-        let pres: Vec<f64> = (0..m).map(|_| PEXT + 1500.0 * (1.0 + rng.sym())).collect();
-        o.with_pressure(pres, vec![2e-4]).unwrap()
-    } else {
-        o
-    }
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {

@@ -15,6 +15,32 @@ fn check_positive(name: &str, v: f64) -> Result<()> {
     Ok(())
 }
 
+/// The Kelvin–Voigt coefficient: empty (an elastic wall), or finite and >= 0 at every node.
+fn check_wall_viscosity(f: &[f64], n: usize) -> Result<()> {
+    if f.is_empty() {
+        return Ok(());
+    }
+    if f.len() != n {
+        return Err(Tg1dError::input(
+            "wall_viscosity",
+            format!(
+                "has {} values but the mesh has {n} nodes -- give one value per node or a scalar",
+                f.len()
+            ),
+        ));
+    }
+    if let Some(i) = f.iter().position(|v| !(*v >= 0.0) || !v.is_finite()) {
+        return Err(Tg1dError::input(
+            "wall_viscosity",
+            format!(
+                "must be finite and >= 0 at every node (a wall cannot feed energy to the flow); node {i} has {}",
+                f[i]
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn check_field_positive(name: &str, f: &[f64], n: usize) -> Result<()> {
     if f.len() != n {
         return Err(Tg1dError::input(
@@ -61,6 +87,10 @@ pub struct Vessel {
     /// is then kept tied to `A0` by every parameterization, and `beta1 = 1/2`
     #[serde(default)]
     pub beta: Option<f64>,
+    /// the Kelvin–Voigt wall coefficient `Gamma` at every node (g/s; docs/model.md §14), or
+    /// empty for an elastic wall (no viscous step at all)
+    #[serde(default)]
+    pub wall_viscosity: Vec<f64>,
 }
 
 impl Vessel {
@@ -86,6 +116,7 @@ impl Vessel {
             rho,
             pext,
             beta: None,
+            wall_viscosity: Vec::new(),
         };
         v.validate()?;
         Ok(v)
@@ -112,6 +143,7 @@ impl Vessel {
                 format!("must be finite (got {})", self.pext),
             ));
         }
+        check_wall_viscosity(&self.wall_viscosity, n)?;
         if let Some(beta) = self.beta {
             check_positive("beta", beta)?;
             if self.beta1 != 0.5 {
@@ -144,6 +176,21 @@ impl Vessel {
         let mut v = Vessel::new(mesh, a0, b0, 0.5, alpha, kr, rho, pext)?;
         v.beta = Some(beta);
         Ok(v)
+    }
+
+    /// This vessel with a visco-elastic (Kelvin–Voigt) wall of coefficient `gamma` per node
+    /// (docs/model.md §14; zeros are allowed: the viscous step then runs and changes nothing,
+    /// and the gradient with respect to the coefficient is defined). An empty `gamma` makes
+    /// the wall elastic again.
+    pub fn with_wall_viscosity(mut self, gamma: Vec<f64>) -> Result<Vessel> {
+        check_wall_viscosity(&gamma, self.mesh.n_nodes())?;
+        self.wall_viscosity = gamma;
+        Ok(self)
+    }
+
+    /// Is the wall visco-elastic (a coefficient given, zero or not)?
+    pub fn is_viscous(&self) -> bool {
+        !self.wall_viscosity.is_empty()
     }
 
     /// Set the rest area, keeping `beta0 = 2 rho A0 beta` for a vessel built from `beta`.

@@ -39,12 +39,26 @@ pub enum Param {
     R2,
     /// reflection coefficient of a reflection outlet
     Rt,
+    /// Kelvin–Voigt wall coefficient `Gamma` per node (visco-elastic vessels, docs/model.md §14)
+    #[serde(rename = "wall_viscosity")]
+    WallViscosity,
 }
 
 /// Every parameter name, in the order used in messages.
-pub const PARAM_NAMES: [&str; 12] = [
-    "beta", "beta0", "area0", "beta1", "alpha", "friction", "inlet", "outlet", "r1", "c", "r2",
+pub const PARAM_NAMES: [&str; 13] = [
+    "beta",
+    "beta0",
+    "area0",
+    "beta1",
+    "alpha",
+    "friction",
+    "inlet",
+    "outlet",
+    "r1",
+    "c",
+    "r2",
     "rt",
+    "wall_viscosity",
 ];
 
 /// One vessel's inputs as the parameterizations see them: the vessel, the conditions at its
@@ -105,6 +119,7 @@ impl Param {
             "c" => Param::C,
             "r2" => Param::R2,
             "rt" => Param::Rt,
+            "wall_viscosity" => Param::WallViscosity,
             _ => {
                 return Err(Tg1dError::input(
                     "parameter name",
@@ -124,7 +139,7 @@ impl Param {
 
     /// Is it a nodal field?
     pub fn is_field(self) -> bool {
-        matches!(self, Param::Beta0 | Param::Area0)
+        matches!(self, Param::Beta0 | Param::Area0 | Param::WallViscosity)
     }
 
     /// Check that `problem` has this parameter, and return its length.
@@ -165,6 +180,15 @@ impl Param {
                 Ok(1)
             }
             Param::Area0 => Ok(n),
+            Param::WallViscosity => {
+                if !v.is_viscous() {
+                    return Err(Tg1dError::input(
+                        "wall_viscosity",
+                        "the vessel's wall is elastic (no Kelvin–Voigt coefficient) -- build it with wall_viscosity=... (0 is allowed) to estimate the coefficient",
+                    ));
+                }
+                Ok(n)
+            }
             Param::Alpha | Param::Friction => Ok(1),
             Param::R1 | Param::C | Param::R2 => match p.outlet {
                 Some(Condition::Windkessel(_)) => Ok(1),
@@ -207,6 +231,7 @@ impl Param {
             Param::Beta => vec![v.beta.unwrap_or(f64::NAN)],
             Param::Beta0 => v.beta0.clone(),
             Param::Area0 => v.a0.clone(),
+            Param::WallViscosity => v.wall_viscosity.clone(),
             Param::Beta1 => vec![v.beta1],
             Param::Alpha => vec![v.alpha],
             Param::Friction => vec![v.kr],
@@ -292,6 +317,15 @@ impl Param {
                 v.beta0 = x.to_vec();
             }
             Param::Area0 => v.set_area0(x.to_vec())?,
+            Param::WallViscosity => {
+                if let Some(i) = x.iter().position(|g| !(*g >= 0.0) || !g.is_finite()) {
+                    return Err(Tg1dError::input(
+                        "wall_viscosity",
+                        format!("must be finite and >= 0; node {i} has {}", x[i]),
+                    ));
+                }
+                v.wall_viscosity = x.to_vec();
+            }
             Param::Beta1 => {
                 pos("beta1", x[0])?;
                 v.beta1 = x[0];
@@ -387,6 +421,7 @@ impl Param {
                 }
                 ga
             }
+            Param::WallViscosity => g.wall_viscosity.clone(),
             Param::Beta1 => vec![g.beta1],
             Param::Alpha => vec![g.alpha],
             Param::Friction => vec![g.kr],
@@ -428,6 +463,7 @@ impl Param {
             Param::C => d.windkessel[1] = 1.0,
             Param::R2 => d.windkessel[2] = 1.0,
             Param::Rt => d.rt[1] = 1.0,
+            Param::WallViscosity => d.wall_viscosity[i] = 1.0,
         }
     }
 }

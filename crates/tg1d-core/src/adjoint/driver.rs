@@ -2,11 +2,14 @@
 //! evaluates J, then the backward pass that runs the schedule's reversals (recomputing from
 //! snapshots where the budget did not allow keeping every state).
 
-use super::step::{reverse_net_step, AdjWorkspace, BarLayout, GradAcc, JunctionBars};
+use super::step::{
+    reverse_net_step, reverse_visco, AdjWorkspace, BarLayout, GradAcc, JunctionBars,
+};
 use super::InputVector;
 use crate::clinical::ClinicalOp;
 use crate::error::{Result, Tg1dError};
 use crate::forward::net::{net_step, NetSetup, NetWorkspace};
+use crate::forward::visco::ViscoLin;
 use crate::history::pages::PageBuf;
 use crate::history::{revolve, slots_for_state_bytes, Action, Schedule};
 use crate::interrupt::Ticker;
@@ -485,8 +488,6 @@ impl GradientRun {
         Ok(self.backward_network()?.swap_remove(0))
     }
 
-    /// The backward sweep: dJ with respect to every input of every vessel, in the network's
-    /// order.
     /// Which vessels' `beta1` adjoint the backward sweep computes (all by default). It costs a
     /// logarithm per node and step; a vessel left out gets `beta1 = NaN` in its gradient (a
     /// vessel built from the paper's `beta` has `beta1 = 1/2` fixed and reports 0 either way).
@@ -505,6 +506,8 @@ impl GradientRun {
         Ok(())
     }
 
+    /// The backward sweep: dJ with respect to every input of every vessel, in the network's
+    /// order.
     pub fn backward_network(&mut self) -> Result<Vec<InputVector>> {
         if self.misfit.is_none() {
             self.forward()?;
@@ -554,6 +557,20 @@ impl GradientRun {
                 &mut acc,
             );
         }
+        // the viscous step of visco-elastic vessels: its reverse comes first in each reversed
+        // step, from the state after the step (docs/model.md §14)
+        let mut vlin = vec![ViscoLin::default(); nv];
+        let n_steps = self.setup.n_steps;
+        if n_steps > 0 {
+            reverse_visco(
+                &self.setup,
+                &bl,
+                &mut vlin,
+                &self.final_state,
+                &mut bar_next,
+                &mut acc,
+            );
+        }
         let mut ub_next = self.ub_final.clone();
         for idx in self.split..self.schedule.actions.len() {
             let act = self.schedule.actions[idx];
@@ -595,6 +612,10 @@ impl GradientRun {
                         }
                         if let Some(c) = &self.clin {
                             clinical_source(c, &self.setup, &bl, k, u, &mut bar, &mut acc);
+                        }
+                        if k > 0 {
+                            // U^k came out of step k - 1's viscous correction
+                            reverse_visco(&self.setup, &bl, &mut vlin, u, &mut bar, &mut acc);
                         }
                         self.setup.end_values(u, &mut ub_next);
                     }
@@ -656,6 +677,7 @@ impl GradientRun {
             g.initial_area[s_n - 1] += acc.u0_out[0];
             g.initial_flux[s_n - 1] += acc.u0_out[1];
             g.rt = acc.rt;
+            g.wall_viscosity = acc.gamma;
             out.push(g);
         }
         Ok(out)

@@ -49,6 +49,10 @@ pub struct InputVector {
     /// reflection coefficients at the start and the end (0 where the end is no reflection)
     #[serde(default)]
     pub rt: [f64; 2],
+    /// the Kelvin–Voigt coefficient per node (empty for an elastic vessel: the coefficient
+    /// does not exist there; docs/model.md §14)
+    #[serde(default)]
+    pub wall_viscosity: Vec<f64>,
 }
 
 impl InputVector {
@@ -66,6 +70,7 @@ impl InputVector {
             initial_flux: vec![0.0; n],
             windkessel: Vec::new(),
             rt: [0.0; 2],
+            wall_viscosity: Vec::new(),
         }
     }
 
@@ -91,11 +96,13 @@ impl InputVector {
         use crate::forward::Side;
         (0..net.len())
             .map(|v| {
-                InputVector::zeros_for_ends(
+                let mut d = InputVector::zeros_for_ends(
                     net.vessel(v).mesh.n_nodes(),
                     net.condition(v, Side::Inlet),
                     net.condition(v, Side::Outlet),
-                )
+                );
+                d.wall_viscosity = vec![0.0; net.vessel(v).wall_viscosity.len()];
+                d
             })
             .collect()
     }
@@ -108,6 +115,7 @@ impl InputVector {
         if matches!(problem.outlet, crate::model::Condition::Windkessel(_)) {
             v.windkessel = vec![0.0; 3];
         }
+        v.wall_viscosity = vec![0.0; problem.vessel.wall_viscosity.len()];
         v
     }
 
@@ -125,6 +133,7 @@ impl InputVector {
         ax(&mut self.initial_flux, &x.initial_flux);
         ax(&mut self.windkessel, &x.windkessel);
         ax(&mut self.rt, &x.rt);
+        ax(&mut self.wall_viscosity, &x.wall_viscosity);
     }
 
     /// Euclidean inner product over all entries.
@@ -141,5 +150,6 @@ impl InputVector {
             + d(&self.initial_flux, &o.initial_flux)
             + d(&self.windkessel, &o.windkessel)
             + d(&self.rt, &o.rt)
+            + d(&self.wall_viscosity, &o.wall_viscosity)
     }
 }

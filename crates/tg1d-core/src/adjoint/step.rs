@@ -4,6 +4,7 @@ use super::kernel::{kernel_vjp, ConstBar, KernelBar, NodeConst};
 use crate::error::Result;
 use crate::forward::junction::{self, EndEq};
 use crate::forward::net::{end_eq, side_ix, NetSetup};
+use crate::forward::visco::{self, ViscoLin};
 use crate::forward::{
     boundary_system, compat, kernel_pass_range, solve2x2_transpose, windkessel_row_jac, BcKind,
     Compat, KernelOut, Setup, Side,
@@ -35,6 +36,8 @@ pub(crate) struct GradAcc {
     pub consts: ConstBar,
     /// compute the beta1 adjoint (a log per node and step)
     pub with_beta1: bool,
+    /// adjoint of the Kelvin–Voigt coefficient per node (empty for an elastic vessel)
+    pub gamma: Vec<f64>,
 }
 
 impl GradAcc {
@@ -57,6 +60,7 @@ impl GradAcc {
             consts: ConstBar::new(n),
             // a vessel built from beta has beta1 = 1/2 fixed: no beta1 adjoint (saves a log per node)
             with_beta1: s.beta_vessel.is_none(),
+            gamma: vec![0.0; s.visco.as_ref().map_or(0, |_| n)],
         }
     }
 
@@ -356,6 +360,28 @@ impl BarLayout {
         let (o, st, n) = (self.offs[v], self.strides[v], self.ns[v]);
         let (a, q) = x[o..o + st + n].split_at_mut(st);
         (&mut a[..n], q)
+    }
+}
+
+/// Reverse of the viscous correction (docs/model.md §14) of every visco-elastic vessel at the
+/// step that produced `u`: on entry `bar` is the adjoint of that state, on exit the adjoint of
+/// the elastic step's output; the coefficient's and the rest area's adjoints go to `acc`.
+pub(crate) fn reverse_visco(
+    ns: &NetSetup,
+    bl: &BarLayout,
+    lin: &mut [ViscoLin],
+    u: &[f64],
+    bar: &mut [f64],
+    acc: &mut [GradAcc],
+) {
+    for v in 0..ns.vessels.len() {
+        if let Some(vi) = &ns.vessels[v].visco {
+            let (a, q) = ns.parts(v, u);
+            let (ab, qb) = bl.parts_mut(v, bar);
+            lin[v].at(vi, a, q);
+            let g = &mut acc[v];
+            visco::correct_vjp(vi, &mut lin[v], a, q, ab, qb, &mut g.gamma, &mut g.a0);
+        }
     }
 }
 

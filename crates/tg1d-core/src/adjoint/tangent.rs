@@ -5,6 +5,7 @@ use super::InputVector;
 use crate::error::{Result, Tg1dError};
 use crate::forward::junction;
 use crate::forward::net::{side_ix, solve_junction, NetSetup, NetWorkspace};
+use crate::forward::visco::{self, ViscoLin};
 use crate::forward::{
     assemble_rhs, boundary_system, compat, element, kernel_pass, solve2x2, windkessel_row_jac,
     BcData, BcKind, Compat, Element, Setup, Side, Workspace,
@@ -243,6 +244,8 @@ fn tangent_interior(
     qn: &mut [f64],
     dan: &mut [f64],
     dqn: &mut [f64],
+    d: &InputVector,
+    lin: &mut ViscoLin,
 ) {
     let nn = s.n;
     let dt = s.dt;
@@ -313,6 +316,12 @@ fn tangent_interior(
     dqn[0] = dxl1;
     dan[nn - 1] = dxr0;
     dqn[nn - 1] = dxr1;
+    if let Some(v) = &s.visco {
+        // the Kelvin–Voigt correction and its tangent (docs/model.md §14)
+        visco::correct(v, an, qn, &mut ws.ra, &mut ws.rq);
+        lin.at(v, an, qn);
+        visco::correct_tangent(v, lin, an, qn, dan, dqn, &d.wall_viscosity, &d.a0);
+    }
 }
 
 /// Scratch of the tangent steps (allocated once per run): the stepper's, every vessel's end
@@ -325,6 +334,8 @@ struct TangentScratch {
     dp: Vec<f64>,
     dxa: Vec<f64>,
     dxq: Vec<f64>,
+    /// the viscous step's matrix (visco-elastic vessels)
+    lin: ViscoLin,
 }
 
 impl TangentScratch {
@@ -337,6 +348,7 @@ impl TangentScratch {
             dp: vec![0.0; k],
             dxa: vec![0.0; k],
             dxq: vec![0.0; k],
+            lin: ViscoLin::default(),
         }
     }
 }
@@ -425,6 +437,8 @@ fn tangent_net_step(
             qn,
             dan,
             dqn,
+            dirs[v].d,
+            &mut sc.lin,
         );
     }
     Ok(())
@@ -451,6 +465,12 @@ fn check_direction(s: &Setup, d: &InputVector, what: &str) -> Result<()> {
         check_shape(&name(n), &[v], 1)?;
     }
     check_shape(&name("rt"), &d.rt, 2)?;
+    // a visco-elastic vessel's direction has one coefficient entry per node; an elastic
+    // vessel's none, or zeros (the coefficient does not exist there)
+    let n_visc = if s.visco.is_some() { nn } else { 0 };
+    if !(d.wall_viscosity.iter().all(|x| *x == 0.0) && n_visc == 0) {
+        check_shape(&name("wall_viscosity"), &d.wall_viscosity, n_visc)?;
+    }
     Ok(())
 }
 

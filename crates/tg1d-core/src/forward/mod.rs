@@ -7,6 +7,7 @@ mod kernel;
 pub mod net;
 pub mod periodic;
 pub mod tridiag;
+pub(crate) mod visco;
 
 use crate::error::{try_vec, Result, Tg1dError};
 use crate::model::{Condition, Problem};
@@ -186,6 +187,8 @@ pub struct Setup {
     pub(crate) nc: NodeConsts,
     /// the paper's beta when the vessel was built from it
     pub(crate) beta_vessel: Option<f64>,
+    /// the viscous step of a visco-elastic wall (docs/model.md §14), `None` for an elastic one
+    pub(crate) visco: Option<visco::Visco>,
 }
 
 /// Per-node constants of the hot kernel, so that a node costs one division and one `sqrt`
@@ -316,8 +319,12 @@ impl Setup {
             Some(c) => BcData::new(c, dt, n_steps, side),
             None => Ok(BcData::junction(dt)),
         };
+        let visco = v
+            .is_viscous()
+            .then(|| visco::Visco::new(&v.wall_viscosity, &v.a0, &h, v.rho, dt));
         let s = Setup {
             nc,
+            visco,
             beta_vessel: v.beta,
             n,
             z: mesh.z().to_vec(),

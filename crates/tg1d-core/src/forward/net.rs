@@ -441,7 +441,8 @@ pub(crate) fn vessel_interior(
 }
 
 /// The end of phase 3 for vessel v: its assembled right-hand side `(ra, rq)` (its n rows) with
-/// the end values `ub` moved to it, the mass solve, the end values set.
+/// the end values `ub` moved to it, the mass solve, the end values set, and the viscous step
+/// of a visco-elastic wall.
 #[inline]
 fn vessel_solve(
     s: &Setup,
@@ -468,6 +469,10 @@ fn vessel_solve(
     qn[0] = ul[1];
     an[nn - 1] = ur[0];
     qn[nn - 1] = ur[1];
+    if let Some(v) = &s.visco {
+        // the Kelvin–Voigt correction of the flux (docs/model.md §14); ra, rq are free now
+        super::visco::correct(v, an, qn, ra, rq);
+    }
 }
 
 /// Phase 2 of a step: junction j's root from `U^n`, into `nw.ub`.

@@ -1,0 +1,386 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the per-node sums
+
+//! Visco-elastic (Kelvin–Voigt) walls (docs/model.md §14): a zero coefficient changes no value;
+//! the gradient through the viscous step is exact (dot product against the tangent model,
+//! Taylor remainders of order 2, central differences of the coefficient as a parameter, with a
+//! checkpointed sweep); the damping of a harmonic wave follows the dispersion relation of the
+//! linearized visco-elastic tube; a huge coefficient stays stable at the elastic time step.
+
+use tg1d_core::adjoint::{
+    gradient, gradient_network, misfit, misfit_network, tangent, tangent_network, InputVector,
+};
+use tg1d_core::forward::net::simulate_network;
+use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
+use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network};
+use tg1d_core::params::{NetParam, NetParamSet};
+use tg1d_core::Mesh;
+use tg1d_tests::builders::{obs_on, pulse, series, tapered, PEXT};
+use tg1d_tests::perturb::{net_dot, net_perturbed, perturbed, refs};
+use tg1d_tests::Rng;
+
+const DT: f64 = 2e-5;
+
+/// `v` with a coefficient that varies along it around `gamma` (g/s).
+fn viscous(v: Vessel, gamma: f64) -> Vessel {
+    let g = v
+        .mesh
+        .z()
+        .iter()
+        .map(|z| gamma * (1.0 + 0.3 * (2.0 * z).sin()))
+        .collect();
+    v.with_wall_viscosity(g).unwrap()
+}
+
+/// A bifurcation (Windkessel and reflection outlets) whose walls have coefficient `gamma`
+/// (`None`: elastic walls); the second child stays elastic when `mixed`.
+fn bifurcation(gamma: Option<f64>, mixed: bool, n_steps: usize) -> NetProblem {
+    let t_end = DT * n_steps as f64;
+    let inflow = Condition::Flux(series(t_end, |t| 15.0 * pulse(t, 0.5 * t_end)));
+    let wk = Condition::Windkessel(Windkessel::new(1500.0, 3e-5, 2.0e4, PEXT).unwrap());
+    let w = |v: Vessel, on: bool| match gamma {
+        Some(g) if on => viscous(v, g),
+        _ => v,
+    };
+    let s = |x: &str| x.to_string();
+    let net = Network::new(
+        vec![
+            (
+                s("p"),
+                w(
+                    tapered(1.0, 14, (0.8, 0.72), (3.2e5, 3.4e5), 0.5, PEXT),
+                    true,
+                ),
+            ),
+            (
+                s("c1"),
+                w(
+                    tapered(0.8, 11, (0.45, 0.4), (4.0e5, 4.6e5), 0.57, PEXT),
+                    true,
+                ),
+            ),
+            (
+                s("c2"),
+                w(
+                    tapered(0.7, 9, (0.35, 0.33), (4.5e5, 4.8e5), 0.5, PEXT),
+                    !mixed,
+                ),
+            ),
+        ],
+        vec![Junction::new(
+            &["p"],
+            &["c1", "c2"],
+            JunctionPressure::Total,
+        )],
+        vec![(s("p"), inflow)],
+        vec![(s("c1"), wk), (s("c2"), Condition::Reflection(0.3))],
+    )
+    .unwrap();
+    NetProblem::new(net, DT, n_steps, None).unwrap()
+}
+
+fn single(gamma: f64) -> Problem {
+    let v = viscous(tapered(1.5, 20, (0.8, 0.6), (3.2e5, 4e5), 0.5, PEXT), gamma);
+    let t_end = DT * 300.0;
+    let inflow = Condition::Flux(series(t_end, |t| 15.0 * pulse(t, 0.5 * t_end)));
+    let wk = Condition::Windkessel(Windkessel::new(1500.0, 3e-5, 2.0e4, PEXT).unwrap());
+    Problem::new(v, inflow, wk, DT, 300, None).unwrap()
+}
+
+fn net_obs(p: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observations)> {
+    let t_end = p.dt * p.n_steps as f64;
+    (0..p.network.len())
+        .map(|v| {
+            let z = p.network.vessel(v).mesh.z();
+            (
+                v,
+                obs_on(z[0], z[z.len() - 1], t_end, 11 + v as u64, v == 0),
+            )
+        })
+        .collect()
+}
+
+/// A random direction in every input (the coefficient included), scaled to the values.
+fn direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
+    let mut rng = Rng::new(seed);
+    let mut d = InputVector::zeros_for_network(&p.network);
+    for (v, dv) in d.iter_mut().enumerate() {
+        let ves = p.network.vessel(v);
+        let n = ves.a0.len();
+        dv.a0 = (0..n).map(|i| 1e-3 * ves.a0[i] * rng.sym()).collect();
+        dv.beta0 = (0..n).map(|i| 1e-3 * ves.beta0[i] * rng.sym()).collect();
+        dv.beta1 = 1e-3 * rng.sym();
+        dv.alpha = 1e-3 * rng.sym();
+        dv.kr = 1e-3 * rng.sym();
+        dv.wall_viscosity = ves
+            .wall_viscosity
+            .iter()
+            .map(|g| 3e-2 * g * rng.sym())
+            .collect();
+        dv.initial_area = (0..n).map(|i| 1e-4 * ves.a0[i] * rng.sym()).collect();
+        dv.initial_flux = (0..n).map(|_| 1e-3 * rng.sym()).collect();
+        for x in dv.inlet.iter_mut().chain(dv.outlet.iter_mut()) {
+            *x = 1e-2 * rng.sym();
+        }
+        for x in dv.windkessel.iter_mut() {
+            *x = 1e-3 * rng.sym();
+        }
+        let wk = p.network.condition(v, tg1d_core::forward::Side::Outlet);
+        if let Some(Condition::Windkessel(w)) = wk {
+            dv.windkessel = vec![
+                1e-3 * w.r1 * rng.sym(),
+                1e-3 * w.c * rng.sym(),
+                1e-3 * w.r2 * rng.sym(),
+            ];
+        }
+    }
+    d
+}
+
+#[test]
+fn a_zero_coefficient_changes_no_value_and_an_elastic_wall_has_no_coefficient() {
+    let elastic = bifurcation(None, false, 400);
+    let zero = bifurcation(Some(0.0), false, 400);
+    let (te, tz) = (
+        simulate_network(&elastic, 50).unwrap(),
+        simulate_network(&zero, 50).unwrap(),
+    );
+    for v in 0..3 {
+        assert!(
+            te.area[v] == tz.area[v] && te.flux[v] == tz.flux[v],
+            "vessel {v}"
+        );
+    }
+    let obs = net_obs(&elastic);
+    let (me, ge, _) = gradient_network(&elastic, &refs(&obs), None).unwrap();
+    let (mz, gz, _) = gradient_network(&zero, &refs(&obs), None).unwrap();
+    assert_eq!(me.j, mz.j);
+    for v in 0..3 {
+        assert!(ge[v].wall_viscosity.is_empty());
+        assert_eq!(gz[v].wall_viscosity.len(), zero.network.vessel(v).a0.len());
+        // the derivative at zero is not zero: the coefficient acts
+        assert!(gz[v].wall_viscosity.iter().any(|g| *g != 0.0));
+        let mut g = gz[v].clone();
+        g.wall_viscosity.clear();
+        assert!(g == ge[v], "vessel {v}: the other entries differ");
+    }
+    // and the viscous step did act at a non-zero coefficient
+    let tv = simulate_network(&bifurcation(Some(3.0), false, 400), 50).unwrap();
+    let dq = (0..te.flux[0].len())
+        .map(|k| (te.flux[0][k] - tv.flux[0][k]).abs())
+        .fold(0.0, f64::max);
+    assert!(dq > 1e-3, "{dq}");
+}
+
+#[test]
+fn dot_product_tangent_against_adjoint_with_viscous_walls() {
+    for mixed in [false, true] {
+        let p = bifurcation(Some(3.0), mixed, 400);
+        let obs = net_obs(&p);
+        let o = refs(&obs);
+        // full history, and a checkpointed sweep (bitwise the same gradient)
+        let (_, full, _) = gradient_network(&p, &o, None).unwrap();
+        let (_, ck, st) = gradient_network(&p, &o, Some(45_000)).unwrap();
+        assert!(st.recomputed_steps > 0 && st.bytes_held <= 45_000, "{st:?}");
+        assert!(full == ck, "the checkpointed gradient differs");
+        {
+            let g = full;
+            let budget = "any";
+            for seed in [1u64, 2] {
+                let d = direction(&p, seed);
+                let tl = tangent_network(&p, &o, &d).unwrap().dj;
+                let ad = net_dot(&g, &d);
+                let rel = (tl - ad).abs() / tl.abs().max(ad.abs());
+                println!("mixed {mixed} budget {budget}: tangent {tl:+.6e}, adjoint {ad:+.6e}, rel {rel:.1e}");
+                assert!(rel <= 1e-12, "mixed {mixed}: {tl} vs {ad} ({rel:e})");
+            }
+        }
+    }
+    // one vessel
+    let p = single(3.0);
+    let z = p.vessel.mesh.z();
+    let o = obs_on(z[0], z[z.len() - 1], DT * 300.0, 3, true);
+    let (_, g, _) = gradient(&p, &o, None).unwrap();
+    let mut d = InputVector::zeros_for(&p);
+    let mut rng = Rng::new(9);
+    d.wall_viscosity = p
+        .vessel
+        .wall_viscosity
+        .iter()
+        .map(|g| 0.1 * g * rng.sym())
+        .collect();
+    d.beta0 = p
+        .vessel
+        .beta0
+        .iter()
+        .map(|b| 1e-3 * b * rng.sym())
+        .collect();
+    let tl = tangent(&p, &o, &d).unwrap().dj;
+    let ad = g.dot(&d);
+    let rel = (tl - ad).abs() / tl.abs().max(ad.abs());
+    println!("one vessel: tangent {tl:+.6e}, adjoint {ad:+.6e}, rel {rel:.1e}");
+    assert!(rel <= 1e-12, "{tl} vs {ad}");
+}
+
+#[test]
+fn taylor_remainder_with_viscous_walls_falls_with_order_two() {
+    let p = bifurcation(Some(3.0), true, 400);
+    let obs = net_obs(&p);
+    let o = refs(&obs);
+    let (m, g, _) = gradient_network(&p, &o, None).unwrap();
+    let d = direction(&p, 5);
+    let dj = net_dot(&g, &d);
+    let mut rem = Vec::new();
+    for k in 0..5 {
+        let eps = 1.0 / (1 << k) as f64;
+        let jp = misfit_network(&net_perturbed(&p, &d, eps), &o).unwrap().j;
+        rem.push((jp - m.j - eps * dj).abs());
+    }
+    let rates: Vec<f64> = rem.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    println!("Taylor remainders {rem:?}, rates {rates:.3?}");
+    for r in &rates {
+        assert!((r - 2.0).abs() < 0.1, "rates {rates:?}");
+    }
+    // one vessel, along the coefficient alone
+    let p1 = single(3.0);
+    let z = p1.vessel.mesh.z();
+    let o1 = obs_on(z[0], z[z.len() - 1], DT * 300.0, 3, true);
+    let (m1, g1, _) = gradient(&p1, &o1, None).unwrap();
+    let mut d1 = InputVector::zeros_for(&p1);
+    d1.wall_viscosity = p1.vessel.wall_viscosity.iter().map(|g| 0.5 * g).collect();
+    let dj1 = g1.dot(&d1);
+    let rem1: Vec<f64> = (0..5)
+        .map(|k| {
+            let eps = 1.0 / (1 << k) as f64;
+            (misfit(&perturbed(&p1, &d1, eps), &o1).unwrap().j - m1.j - eps * dj1).abs()
+        })
+        .collect();
+    let rates1: Vec<f64> = rem1.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    println!("one vessel, coefficient: remainders {rem1:?}, rates {rates1:.3?}");
+    for r in &rates1 {
+        assert!((r - 2.0).abs() < 0.1, "rates {rates1:?}");
+    }
+}
+
+#[test]
+fn wall_viscosity_gradients_match_central_differences() {
+    let p = bifurcation(Some(3.0), false, 400);
+    let net = &p.network;
+    let obs = net_obs(&p);
+    let o = refs(&obs);
+    let set = NetParamSet::new(
+        &p,
+        &[
+            NetParam::parse(net, "p.wall_viscosity").unwrap(),
+            NetParam::factor(
+                net,
+                "children viscosity",
+                &["c1.wall_viscosity", "c2.wall_viscosity"],
+            )
+            .unwrap(),
+        ],
+    )
+    .unwrap();
+    let (_, g, _) = gradient_network(&p, &o, None).unwrap();
+    let pb = set.pullback(&p, &g).unwrap();
+    let x0 = set.get(&p).unwrap();
+    for j in [0usize, 7, 14, 15] {
+        let h = 1e-3 * x0[j].abs().max(1e-3);
+        let jj = |s: f64| {
+            let mut x = x0.clone();
+            x[j] += s * h;
+            misfit_network(&set.apply(&p, &x).unwrap(), &o).unwrap().j
+        };
+        let fd = (8.0 * (jj(1.0) - jj(-1.0)) - (jj(2.0) - jj(-2.0))) / (12.0 * h);
+        let rel = (fd - pb[j]).abs() / fd.abs().max(pb[j].abs());
+        println!(
+            "theta[{j}]: adjoint {:+.9e}, central differences {fd:+.9e}, rel {rel:.1e}",
+            pb[j]
+        );
+        assert!(rel <= 1e-6, "theta[{j}]: {} vs {fd}", pb[j]);
+    }
+    // an elastic vessel has no coefficient to estimate: the error says how to get one
+    let e = NetParamSet::new(
+        &bifurcation(None, false, 10),
+        &[NetParam::parse(net, "c1.wall_viscosity").unwrap()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("elastic") && e.contains("wall_viscosity="),
+        "{e}"
+    );
+}
+
+/// A uniform tube of 1 cm^2, `c0 = sqrt(beta0 beta1 / rho) = 316 cm/s`, no friction, a small
+/// harmonic inflow at `f` Hz (ramped in over 0.1 s), a non-reflecting outlet; returns the flux
+/// amplitudes at `sites` (cm) over the last `n_per` periods of `t_end`.
+fn harmonic_tube(gamma: f64, f: f64, sites: &[f64], t_end: f64, dt: f64, h: f64) -> Vec<f64> {
+    let (len, a0, b0, rho) = (80.0, 1.0, 2e5, 1.0);
+    let n_el = (len / h).round() as usize;
+    let mesh = Mesh::uniform(0.0, len, n_el).unwrap();
+    let n = n_el + 1;
+    let v = Vessel::new(mesh, vec![a0; n], vec![b0; n], 0.5, 1.0, 0.0, rho, 0.0)
+        .unwrap()
+        .with_wall_viscosity(vec![gamma; n])
+        .unwrap();
+    let w = 2.0 * std::f64::consts::PI * f;
+    let m = (t_end / 1e-3).round() as usize;
+    let ts: Vec<f64> = (0..=m).map(|k| k as f64 * 1e-3).collect();
+    let q: Vec<f64> = ts
+        .iter()
+        .map(|&t| (t / 0.1).min(1.0) * (w * t).sin())
+        .collect();
+    let inflow = Condition::Flux(Series::new("q", ts, q, false).unwrap());
+    let n_steps = (t_end / dt).round() as usize;
+    let p = Problem::new(v, inflow, Condition::NonReflecting, dt, n_steps, None).unwrap();
+    let tr = tg1d_core::forward::simulate(&p, 1).unwrap();
+    let n_per = 10.0;
+    let k0 = ((t_end - n_per / f) / dt).round() as usize;
+    sites
+        .iter()
+        .map(|&z| {
+            let i = (z / h).round() as usize;
+            let s2: f64 = (k0..n_steps).map(|k| tr.flux[k * n + i].powi(2)).sum();
+            (2.0 * s2 / (n_steps - k0) as f64).sqrt()
+        })
+        .collect()
+}
+
+#[test]
+fn a_harmonic_wave_is_damped_as_the_linear_dispersion_relation_says() {
+    // linearized: q_tt = c0^2 q_zz + nu q_zzt, nu = Gamma / (rho sqrt(A0)); for q ~ exp(i(kz -
+    // w t)): k^2 (c0^2 - i w nu) = w^2, and the amplitude falls as exp(-Im(k) z)
+    let (f, c0) = (20.0, (2e5f64 * 0.5).sqrt());
+    let w = 2.0 * std::f64::consts::PI * f;
+    let sites = [20.0, 60.0];
+    let (dt, h) = (1e-4, 0.2);
+    let elastic = harmonic_tube(0.0, f, &sites, 1.0, dt, h);
+    for gamma in [10.0, 30.0] {
+        let nu = gamma; // rho = 1, A0 = 1
+                        // k = w / sqrt(c0^2 - i w nu): Im k from the principal square root
+        let (re, im) = (c0 * c0, -w * nu);
+        let modulus = (re * re + im * im).sqrt();
+        let (sr, si) = (
+            ((modulus + re) / 2.0).sqrt(),
+            -((modulus - re) / 2.0).sqrt(),
+        );
+        let im_k = -w * si / (sr * sr + si * si);
+        let theory = im_k * (sites[1] - sites[0]);
+        let amp = harmonic_tube(gamma, f, &sites, 1.0, dt, h);
+        // the elastic run's own (numerical) change over the same distance is taken out
+        let measured = (amp[0] / amp[1]).ln() - (elastic[0] / elastic[1]).ln();
+        let rel = (measured - theory).abs() / theory;
+        println!(
+            "Gamma {gamma}: decay over 40 cm {measured:.5} (theory {theory:.5}, rel {rel:.2e}); elastic {:.2e}",
+            (elastic[0] / elastic[1]).ln()
+        );
+        assert!(rel < 0.02, "Gamma {gamma}: {measured} vs {theory}");
+    }
+    // a coefficient 1e4 times larger at the same (elastic) time step stays bounded: the
+    // viscous step is unconditionally stable
+    let amp = harmonic_tube(1e5, f, &sites, 0.3, dt, h);
+    assert!(
+        amp.iter().all(|a| a.is_finite() && *a <= 1.0 + 1e-9),
+        "{amp:?}"
+    );
+}
