@@ -15,7 +15,7 @@ A complete example ships with the package: ``tg1d/examples/spec7.toml``.
     n_elements = 128        # ... or nodes = [z0, z1, ...]
     area0 = 0.785398        # float or list (N+1 values)
     beta = 2.5e5            # or beta0 = ... (float or list) with beta1 = ...
-    alpha = 1.0             # optional: alpha, friction, density, external_pressure
+    alpha = 1.0             # optional: alpha, friction, density, external_pressure, wall_viscosity
 
     [inlet]                 # type: flux | pressure | area | nonreflecting
     type = "flux"
@@ -88,7 +88,7 @@ class ConfigError(InputError):
 _SECTIONS: Dict[str, Tuple[str, ...]] = {
     "vessel": (
         "start", "length", "n_elements", "nodes", "area0", "beta", "beta0", "beta1", "alpha",
-        "friction", "density", "external_pressure",
+        "friction", "density", "external_pressure", "wall_viscosity",
     ),
     "inlet": ("type", "file", "t", "values", "periodic", "columns"),
     "outlet": ("type", "file", "t", "values", "periodic", "columns", "r1", "c", "r2", "p_out", "rt"),

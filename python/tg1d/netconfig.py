@@ -14,7 +14,7 @@ package: ``tg1d/examples/bifurcation.toml``.
     n_elements = 42             # or nodes = [...]; start = ... (default 0)
     area0 = 2.3235              # float or list (N+1 values)
     beta0 = 8.0e5               # or beta = ...
-    beta1 = 0.5                 # optional: alpha, friction, density, external_pressure
+    beta1 = 0.5                 # optional: alpha, friction, density, external_pressure, wall_viscosity
     [vessels.iliac_L]
     ...
 

@@ -288,28 +288,90 @@ fn bad_files_fail_with_errors_that_name_the_key_and_the_vessel() {
         "{reason}"
     );
     assert!(reason.contains("<string>"), "{reason}");
+    // visco-elastic walls (docs/model.md §14): openBF's built-in coefficient, phi, Cv
+    let ve = tg1d_core::openbf::load_model_str(
+        &ibif.replace("    h0: 0.9e-3", "    h0: 0.9e-3\n    visco-elastic: true"),
+        &data(),
+        "<string>",
+        None,
+        Some(1),
+    )
+    .unwrap();
+    let net = &ve.problem.network;
+    let parent = (0..net.len()).find(|&v| net.name(v) == "parent").unwrap();
+    let pv = net.vessel(parent);
+    let r_si = (pv.a0[0] / std::f64::consts::PI).sqrt() / 100.0;
+    let want = (0.6 + 0.0015 * 0.5 / r_si) * 1e3;
+    assert!(
+        (pv.wall_viscosity[0] - want).abs() <= 1e-12 * want,
+        "{:?}",
+        pv.wall_viscosity
+    );
+    assert!(
+        (0..net.len())
+            .filter(|&v| net.vessel(v).is_viscous())
+            .count()
+            == 1
+    );
+    assert!(
+        ve.notes
+            .iter()
+            .any(|n| n.contains("built-in wall viscosity")),
+        "{:?}",
+        ve.notes
+    );
+    let vp = tg1d_core::openbf::load_model_str(
+        &ibif.replace("    h0: 0.68e-3", "    h0: 0.68e-3\n    phi: 3000.0"),
+        &data(),
+        "<string>",
+        None,
+        Some(1),
+    )
+    .unwrap();
+    let net = &vp.problem.network;
+    let g = (0..net.len())
+        .find_map(|v| net.vessel(v).wall_viscosity.first().copied())
+        .unwrap();
+    let want = 2.0 / 3.0 * std::f64::consts::PI.sqrt() * 3000.0 * 0.68e-3 * 1e3;
+    assert!((g - want).abs() <= 1e-12 * want, "{g} vs {want}");
+    let (name, reason) = input_reason(&err(&ibif.replace(
+        "    h0: 0.68e-3",
+        "    h0: 0.68e-3\n    phi: 3000.0\n    Cv: 0.1",
+    )));
+    assert!(
+        name.contains("phi") && reason.contains("one of them"),
+        "{name}: {reason}"
+    );
+    let (name, reason) = input_reason(&err(&ibif.replace(
+        "    h0: 0.68e-3",
+        "    h0: 0.68e-3\n    phi: 3000.0\n    visco-elastic: false",
+    )));
+    assert!(
+        name.contains("phi") && reason.contains("visco-elastic: false"),
+        "{name}: {reason}"
+    );
     // a model tg1d does not have
     let (name, reason) = input_reason(&err(
-        &ibif.replace("    h0: 0.9e-3", "    h0: 0.9e-3\n    visco-elastic: true")
+        &ibif.replace("    h0: 0.9e-3", "    h0: 0.9e-3\n    Rc: 0.001")
     ));
     assert!(
-        name.contains("visco-elastic")
+        name.contains("Rc")
             && reason.contains("does not model")
             && reason.contains("vessel 'parent'"),
         "{name}: {reason}"
     );
-    let (name, _) = input_reason(&err(
-        &ibif.replace("    h0: 0.68e-3", "    h0: 0.68e-3\n    phi: 0.3")
-    ));
-    assert!(name.contains("phi"));
-    // ... but its default value asks for nothing
-    assert!(load_str(
-        &ibif.replace("    h0: 0.9e-3", "    h0: 0.9e-3\n    visco-elastic: false"),
-        &data(),
-        None,
-        Some(1)
-    )
-    .is_ok());
+    // ... but the default values ask for nothing
+    for k in ["visco-elastic: false", "phi: 0", "Cv: 0.0"] {
+        let ok = load_str(
+            &ibif.replace("    h0: 0.9e-3", &format!("    h0: 0.9e-3\n    {k}")),
+            &data(),
+            None,
+            Some(1),
+        )
+        .unwrap();
+        let net = &ok.network;
+        assert!((0..net.len()).all(|v| !net.vessel(v).is_viscous()), "{k}");
+    }
     // a bad number
     let (name, reason) = input_reason(&err(&ibif.replace("E: 700.0e3", "E: 7OO.0e3")));
     assert!(

@@ -55,10 +55,15 @@
 //!
 //! Keys that only steer openBF's own solver or output (`Ccfl`, `jump`,
 //! `convergence_tolerance`, `write_results`, `output_directory`, `to_save`, `inlet number`)
-//! are read and have no effect; a model key tg1d does not model (`visco-elastic: true`, `phi`,
-//! `Cv`, `Rc`, `inlet_impedance_matching: true`, a non-zero `initial_flow` or
-//! `initial_pressure`) is an error that says so; an unknown key is an error listing the known
-//! ones.
+//! are read and have no effect; a model key tg1d does not model (`Rc`,
+//! `inlet_impedance_matching: true`, a non-zero `initial_flow` or `initial_pressure`) is an
+//! error that says so; an unknown key is an error listing the known ones.
+//!
+//! **Visco-elastic walls** (docs/model.md §14): `phi` (Pa s) gives `Gamma = (2/3) sqrt(pi) phi
+//! h0` (Alastruey et al. 2011), `Cv` (m²/s) gives `Gamma = Cv rho sqrt(A0)` (openBF's own
+//! `Cv = Gamma / (rho sqrt(A0))`), and `visco-elastic: true` alone openBF's built-in `Gamma =
+//! 0.6 + 0.0015 / (2 R0)` (SI, current `src/vessel.jl`); kg/s -> g/s (x1e3). Both `phi` and
+//! `Cv`, or either with `visco-elastic: false`, is an error; `phi: 0`, `Cv: 0` ask for nothing.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -111,6 +116,9 @@ const VESSEL_KEYS: &[&str] = &[
     "M",
     "Pext",
     "gamma_profile",
+    "visco_elastic",
+    "phi",
+    "Cv",
     "inlet",
     "inlet_file",
     "inlet_number",
@@ -124,9 +132,6 @@ const VESSEL_KEYS: &[&str] = &[
 ];
 /// Keys of openBF models that tg1d does not model, with what they mean.
 const UNMODELLED: &[(&str, &str)] = &[
-    ("visco_elastic", "a visco-elastic wall"),
-    ("phi", "a visco-elastic wall (its viscosity phi)"),
-    ("Cv", "a visco-elastic wall (its coefficient Cv)"),
     ("Rc", "a catheter in the lumen"),
     (
         "inlet_impedance_matching",
@@ -779,8 +784,69 @@ impl<'a> Ctx<'a> {
             .collect();
         let beta0 = radius.iter().map(|r| 4.0 / 3.0 * e * h0 / r).collect();
         let kr = 2.0 * (gamma + 2.0) * std::f64::consts::PI * mu / rho;
+        let gamma_v = self.wall_viscosity(m, &radius, h0_si, rho)?;
         Vessel::new(mesh, a0, beta0, 0.5, 1.0, kr, rho, pext)
+            .and_then(|v| v.with_wall_viscosity(gamma_v))
             .map_err(|e| self.err(&m.place, "vessel", e))
+    }
+
+    /// The Kelvin–Voigt coefficient `Gamma` (g/s) at every node of radius `radius` (cm), from
+    /// the vessel's `visco-elastic`, `phi` or `Cv` (docs/model.md §10, §14); empty for an
+    /// elastic wall.
+    fn wall_viscosity(&self, m: &Map, radius: &[f64], h0_si: f64, rho: f64) -> Result<Vec<f64>> {
+        let flag = match self.get(m, "visco_elastic") {
+            None => None,
+            Some((_, Yaml::Boolean(b))) => Some(*b),
+            Some((raw, v)) => {
+                return Err(self.err(
+                    &m.place,
+                    raw,
+                    format!("must be true or false (got {})", yaml_text(v)),
+                ))
+            }
+        };
+        let phi = self.num_opt(m, "phi")?.filter(|x| *x != 0.0);
+        let cv = self.num_opt(m, "Cv")?.filter(|x| *x != 0.0);
+        for (k, x) in [("phi", phi), ("Cv", cv)] {
+            if let Some(x) = x {
+                if !(x > 0.0) {
+                    return Err(self.err(&m.place, k, format!("must be >= 0 (got {x})")));
+                }
+                if flag == Some(false) {
+                    return Err(self.err(
+                        &m.place,
+                        k,
+                        format!("is {x} but `visco-elastic: false` -- remove one of the two"),
+                    ));
+                }
+            }
+        }
+        let r_si = radius.iter().map(|r| r / M_TO_CM);
+        Ok(match (phi, cv, flag) {
+            (Some(_), Some(_), _) => {
+                return Err(self.err(
+                    &m.place,
+                    "phi",
+                    "is given with `Cv` -- give one of them (Gamma = (2/3) sqrt(pi) phi h0, or Gamma = Cv rho sqrt(A0))",
+                ))
+            }
+            (Some(phi), None, _) => {
+                let g = openbf_gamma_from_phi(phi, h0_si) * GAMMA_SI_TO_CGS;
+                vec![g; radius.len()]
+            }
+            (None, Some(cv), _) => r_si
+                .map(|r| cv * rho * 1e3 * std::f64::consts::PI.sqrt() * r * GAMMA_SI_TO_CGS)
+                .collect(),
+            (None, None, Some(true)) => {
+                self.note(format!(
+                    "{}: `visco-elastic: true` without `phi` or `Cv` takes openBF's built-in wall \
+                     viscosity Gamma = 0.6 + 0.00075 / R0 (SI, current src/vessel.jl)",
+                    m.place
+                ));
+                r_si.map(|r| openbf_default_gamma(r) * GAMMA_SI_TO_CGS).collect()
+            }
+            (None, None, _) => Vec::new(),
+        })
     }
 
     /// The flux series of an inlet vessel and the cycle period of its file.
@@ -915,17 +981,30 @@ impl<'a> Ctx<'a> {
     }
 }
 
-/// `visco-elastic: false`, `phi: 0`, `inlet_impedance_matching: false`, `initial_flow: 0`...:
+/// `inlet_impedance_matching: false`, `initial_flow: 0`...:
 /// the value that asks for nothing tg1d lacks.
 fn is_default_of_unmodelled(key: &str, v: &Yaml) -> bool {
     match (key, v) {
-        ("visco_elastic" | "inlet_impedance_matching", Yaml::Boolean(false)) => true,
-        ("phi" | "Cv" | "initial_flow" | "initial_pressure", Yaml::Integer(0)) => true,
-        ("phi" | "Cv" | "initial_flow" | "initial_pressure", Yaml::Real(s)) => {
-            s.trim().parse::<f64>() == Ok(0.0)
-        }
+        ("inlet_impedance_matching", Yaml::Boolean(false)) => true,
+        ("initial_flow" | "initial_pressure", Yaml::Integer(0)) => true,
+        ("initial_flow" | "initial_pressure", Yaml::Real(s)) => s.trim().parse::<f64>() == Ok(0.0),
         _ => false,
     }
+}
+
+/// kg/s (SI) -> g/s (CGS): the unit of the Kelvin–Voigt coefficient `Gamma`.
+const GAMMA_SI_TO_CGS: f64 = 1e3;
+
+/// openBF's built-in wall viscosity for `visco-elastic: true` (current `src/vessel.jl`):
+/// `Gamma = b0 + b1 / (2 R0)`, `b0 = 0.6`, `b1 = 0.0015` (SI: kg/s, with `R0` in m).
+pub fn openbf_default_gamma(r0_si: f64) -> f64 {
+    0.6 + 0.0015 * 0.5 / r0_si
+}
+
+/// `Gamma = (2/3) sqrt(pi) phi h0` (SI), the Kelvin–Voigt coefficient of a thin wall of viscosity
+/// `phi` (Pa s) and thickness `h0` (m) (Alastruey et al. 2011, J Biomech 44:2250).
+pub fn openbf_gamma_from_phi(phi: f64, h0_si: f64) -> f64 {
+    2.0 / 3.0 * std::f64::consts::PI.sqrt() * phi * h0_si
 }
 
 /// Avolio's wall thickness (m) for a lumen radius `r` (m): `r (0.2802 exp(-505.3 r) + 0.1324

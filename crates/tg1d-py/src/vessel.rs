@@ -62,10 +62,10 @@ impl PyVessel {
     #[new]
     #[pyo3(signature = (length=None, n_elements=None, start=None, nodes=None, area0=None, beta=None,
                         beta0=None, beta1=None, alpha=None, friction=None, density=None,
-                        external_pressure=None),
+                        external_pressure=None, wall_viscosity=None),
            text_signature = "(length=None, n_elements=None, start=None, nodes=None, area0=None, beta=None, \
                               beta0=None, beta1=0.5, alpha=1.0, friction=0.7539822368615503, density=1.0, \
-                              external_pressure=0.0)")]
+                              external_pressure=0.0, wall_viscosity=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         length: Option<&Bound<'_, PyAny>>,
@@ -80,6 +80,7 @@ impl PyVessel {
         friction: Option<&Bound<'_, PyAny>>,
         density: Option<&Bound<'_, PyAny>>,
         external_pressure: Option<&Bound<'_, PyAny>>,
+        wall_viscosity: Option<&Bound<'_, PyAny>>,
     ) -> Result<Self> {
         let length = opt_float(length, "length")?;
         let start = opt_float(start, "start")?;
@@ -131,6 +132,10 @@ impl PyVessel {
                 Vessel::new(mesh, a0, b0, beta1, alpha, friction, density, external_pressure)?
             }
         };
+        let inner = match wall_viscosity.filter(|g| !g.is_none()) {
+            Some(g) => inner.with_wall_viscosity(scalar_or_nodes(g, "wall_viscosity", n)?)?,
+            None => inner,
+        };
         Ok(PyVessel { inner })
     }
 
@@ -153,6 +158,14 @@ impl PyVessel {
     #[getter]
     fn area0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
         arr1(py, self.inner.a0.clone())
+    }
+    /// The Kelvin–Voigt wall coefficient `Gamma` at every node `(N+1,)` (g/s), or `None` for
+    /// an elastic wall.
+    #[getter]
+    fn wall_viscosity<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArrayDyn<f64>>> {
+        self.inner
+            .is_viscous()
+            .then(|| arr1(py, self.inner.wall_viscosity.clone()))
     }
     /// The wall-law coefficient actually used at every node `(N+1,)`.
     #[getter]
@@ -264,8 +277,18 @@ impl PyVessel {
         } else {
             format!("[{amn} .. {amx}]")
         };
+        let visc = if v.is_viscous() {
+            let (gmn, gmx) = minmax(&v.wall_viscosity);
+            if gmn == gmx {
+                format!(", wall_viscosity={gmn}")
+            } else {
+                format!(", wall_viscosity=[{gmn} .. {gmx}]")
+            }
+        } else {
+            String::new()
+        };
         format!(
-            "Vessel(z=[{}, {}], n_elements={}, area0={area}, {wall}, alpha={}, friction={}, density={}, external_pressure={})",
+            "Vessel(z=[{}, {}], n_elements={}, area0={area}, {wall}, alpha={}, friction={}, density={}, external_pressure={}{visc})",
             v.mesh.z()[0],
             v.mesh.z()[v.mesh.n_nodes() - 1],
             v.mesh.n_elements(),
