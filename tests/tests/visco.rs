@@ -4,7 +4,8 @@
 //! the gradient through the viscous step is exact (dot product against the tangent model,
 //! Taylor remainders of order 2, central differences of the coefficient as a parameter, with a
 //! checkpointed sweep); the damping of a harmonic wave follows the dispersion relation of the
-//! linearized visco-elastic tube; a huge coefficient stays stable at the elastic time step.
+//! linearized visco-elastic tube; a huge coefficient stays stable at the elastic time step; a
+//! noise-free twin recovers the coefficient (and a stiffness) from flux and pressure at two sites.
 
 use tg1d_core::adjoint::{
     gradient, gradient_network, misfit, misfit_network, tangent, tangent_network, InputVector,
@@ -383,4 +384,107 @@ fn a_harmonic_wave_is_damped_as_the_linear_dispersion_relation_says() {
         amp.iter().all(|a| a.is_finite() && *a <= 1.0 + 1e-9),
         "{amp:?}"
     );
+}
+
+/// Flux and pressure at the midpoint nodes of the parent and the first child, every 20 steps:
+/// `truth`'s own model values (sites at nodes and instants at steps, so that the pressure of
+/// the interpolated state is the interpolated nodal pressure).
+fn two_site_data(truth: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observations)> {
+    use tg1d_core::adjoint::GradientRun;
+    use tg1d_core::observe::Observations;
+    let ts: Vec<f64> = (1..=truth.n_steps / 20)
+        .map(|k| (20 * k) as f64 * truth.dt)
+        .collect();
+    let template: Vec<(usize, Observations)> = [0usize, 1]
+        .iter()
+        .map(|&v| {
+            let z = truth.network.vessel(v).mesh.z();
+            let zs = vec![z[z.len() / 2]];
+            let m = ts.len();
+            (
+                v,
+                Observations::new(
+                    zs,
+                    ts.clone(),
+                    vec![f64::NAN; m],
+                    vec![1.0; m],
+                    vec![1.0],
+                    vec![1.0],
+                )
+                .unwrap(),
+            )
+        })
+        .collect();
+    let mut run = GradientRun::new_network(truth, &refs(&template), None).unwrap();
+    run.forward().unwrap();
+    template
+        .iter()
+        .zip(run.model_values_all())
+        .map(|((v, t), (ma, mq))| {
+            // the nodal pressure of the site's node (wall law, docs/model.md §1)
+            let ves = truth.network.vessel(*v);
+            let i = ves.mesh.n_nodes() / 2;
+            let p = ma
+                .iter()
+                .map(|a| ves.pext + ves.beta0[i] * ((a / ves.a0[i]).powf(ves.beta1) - 1.0))
+                .collect();
+            let o = Observations::new(
+                t.z.clone(),
+                t.t.clone(),
+                vec![f64::NAN; mq.len()],
+                mq.to_vec(),
+                vec![1.0],
+                vec![1.0],
+            )
+            .unwrap()
+            .with_pressure(p, vec![1e-6])
+            .unwrap();
+            (*v, o)
+        })
+        .collect()
+}
+
+#[test]
+fn a_twin_recovers_the_wall_viscosity_and_a_stiffness_from_flux_and_pressure_at_two_sites() {
+    use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
+    let p = bifurcation(Some(3.0), false, 800);
+    let net = &p.network;
+    let params = vec![
+        NetParam::factor(
+            net,
+            "wall viscosity",
+            &["p.wall_viscosity", "c1.wall_viscosity", "c2.wall_viscosity"],
+        )
+        .unwrap(),
+        NetParam::factor(net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
+    ];
+    let truth_x = [1.6, 1.08];
+    let truth = NetParamSet::new(&p, &params)
+        .unwrap()
+        .apply(&p, &truth_x)
+        .unwrap();
+    let data = two_site_data(&truth);
+    let o = refs(&data);
+    let j_truth = misfit_network(&truth, &o).unwrap();
+    println!("J at the truth {:e} (J_rel {:e})", j_truth.j, j_truth.j_rel);
+    // noise-free: the truth's own values
+    assert!(j_truth.j_rel < 1e-25, "{j_truth:?}");
+    let bounds: Vec<NetBounds> = params
+        .iter()
+        .zip([(0.1, 10.0), (0.5, 2.0)])
+        .map(|(q, (lo, hi))| NetBounds {
+            param: q.clone(),
+            lo: vec![lo],
+            hi: vec![hi],
+        })
+        .collect();
+    let res = estimate_network(&p, &o, &bounds, None, &EstimateOptions::default(), None).unwrap();
+    println!(
+        "twin: x = {:?} (truth {truth_x:?}), J {:.2e} -> {:.2e}, {} iterations, {} forward runs, {} gradients, {}",
+        res.x, res.history[0], res.fun, res.nit, res.nfev, res.njev, res.message
+    );
+    assert!(res.success, "{}", res.message);
+    for (x, t) in res.x.iter().zip(truth_x) {
+        assert!((x / t - 1.0).abs() < 1e-6, "{:?} vs {truth_x:?}", res.x);
+    }
 }
