@@ -237,3 +237,15 @@ pub fn net_node_steps(p: &NetProblem) -> f64 {
         .sum();
     (n * p.n_steps) as f64
 }
+
+/// `p` with a visco-elastic wall of coefficient `gamma` (g/s) at every node of every vessel
+/// (docs/model.md §14).
+pub fn with_viscous_walls(p: &NetProblem, gamma: f64) -> NetProblem {
+    let mut spec = p.network.spec().clone();
+    for (_, v) in spec.vessels.iter_mut() {
+        let n = v.mesh.n_nodes();
+        *v = v.clone().with_wall_viscosity(vec![gamma; n]).unwrap();
+    }
+    let net = tg1d_core::network::Network::try_from(spec).unwrap();
+    NetProblem::new(net, p.dt, p.n_steps, None).unwrap()
+}

@@ -196,6 +196,23 @@ fn dot_product_tangent_against_adjoint_with_viscous_walls() {
             }
         }
     }
+    // flux data only (no pressure source needs the final state: the viscous reverse does)
+    let p = bifurcation(Some(3.0), false, 300);
+    let t_end = p.dt * p.n_steps as f64;
+    let obs: Vec<_> = (0..3)
+        .map(|v| {
+            let z = p.network.vessel(v).mesh.z();
+            (v, obs_on(z[0], z[z.len() - 1], t_end, 5 + v as u64, false))
+        })
+        .collect();
+    let o = refs(&obs);
+    let (_, g, _) = gradient_network(&p, &o, None).unwrap();
+    let d = direction(&p, 3);
+    let (tl, ad) = (tangent_network(&p, &o, &d).unwrap().dj, net_dot(&g, &d));
+    assert!(
+        (tl - ad).abs() <= 1e-12 * tl.abs().max(ad.abs()),
+        "flux only: {tl} vs {ad}"
+    );
     // one vessel
     let p = single(3.0);
     let z = p.vessel.mesh.z();

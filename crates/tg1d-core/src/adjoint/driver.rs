@@ -464,8 +464,10 @@ impl GradientRun {
             self.setup.check_state(ns, &self.next)?;
             GradientRun::observe(&mut self.ops, &mut self.clin, &self.setup, ns, &self.next);
             self.setup.end_values(&self.next, &mut self.ub_final);
+            // (kept for the pressure data's sources and the viscous step's reverse)
             if self.ops.iter().any(|(_, op)| op.has_pressure())
                 || self.clin.as_ref().is_some_and(|c| c.has_pressure())
+                || self.setup.any_viscous()
             {
                 self.final_state.clear();
                 self.final_state.extend_from_slice(&self.next);

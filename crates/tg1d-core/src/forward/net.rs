@@ -157,6 +157,11 @@ impl NetSetup {
         self.fused.is_some()
     }
 
+    /// Does some vessel have a visco-elastic wall (docs/model.md §14)?
+    pub fn any_viscous(&self) -> bool {
+        self.vessels.iter().any(|v| v.visco.is_some())
+    }
+
     /// Number of vessels.
     pub fn n_vessels(&self) -> usize {
         self.vessels.len()

@@ -29,6 +29,8 @@ pub(crate) struct Visco {
     pub(crate) ia0: Vec<f64>,
     /// `m_i / dt` (0 at the two end nodes, which do not solve)
     pub(crate) mdt: Vec<f64>,
+    /// `dt / m_i` (0 at the two end nodes)
+    pub(crate) imdt: Vec<f64>,
     /// `1 / (2 rho h_e)`, per element
     pub(crate) ihr: Vec<f64>,
     /// the coefficient is zero at every node: the step is the identity, and its tangent and
@@ -46,19 +48,18 @@ impl Visco {
         for i in 1..n - 1 {
             mdt[i] = 0.5 * (h[i - 1] + h[i]) / dt;
         }
+        let imdt = mdt
+            .iter()
+            .map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 })
+            .collect();
         Visco {
             g: gamma.iter().zip(a0).map(|(g, a)| g / a).collect(),
             ia0: a0.iter().map(|a| 1.0 / a).collect(),
             mdt,
+            imdt,
             ihr: h.iter().map(|h| 0.5 / (rho * h)).collect(),
             zero: gamma.iter().all(|g| *g == 0.0),
         }
-    }
-
-    /// `w_i = Gamma_i / (A0_i sqrt(A_i))`
-    #[inline(always)]
-    fn w(&self, i: usize, a: f64) -> f64 {
-        self.g[i] / a.sqrt()
     }
 }
 
@@ -70,33 +71,60 @@ pub(crate) struct ViscoLin {
     pub(crate) k: Vec<f64>,
     pub(crate) d: Vec<f64>,
     pub(crate) delta: Vec<f64>,
-    /// Thomas scratch
+    /// elimination scratch
     c: Vec<f64>,
     r: Vec<f64>,
+    /// the reverse's and the tangent's vectors
+    x: Vec<f64>,
+    y: Vec<f64>,
+    /// `1 / A_i` and `1 / sqrt(A_i)`
+    ia: Vec<f64>,
+    rsa: Vec<f64>,
 }
 
 impl ViscoLin {
     /// Fill from the state `(a, q)` after the step.
     pub(crate) fn at(&mut self, v: &Visco, a: &[f64], q: &[f64]) {
         let n = a.len();
-        self.w.resize(n, 0.0);
+        for b in [
+            &mut self.w,
+            &mut self.d,
+            &mut self.delta,
+            &mut self.c,
+            &mut self.r,
+        ] {
+            b.resize(n, 0.0);
+        }
+        for b in [&mut self.x, &mut self.y, &mut self.ia, &mut self.rsa] {
+            b.resize(n, 0.0);
+        }
         self.k.resize(n - 1, 0.0);
-        self.d.resize(n, 0.0);
-        self.delta.resize(n, 0.0);
-        self.c.resize(n, 0.0);
-        self.r.resize(n, 0.0);
+        // (slices of the same length: the loops run without bounds checks, four lanes wide)
+        let (a, q, g, mdt, imdt) = (&a[..n], &q[..n], &v.g[..n], &v.mdt[..n], &v.imdt[..n]);
+        let (ias, rsas, w, d) = (
+            &mut self.ia[..n],
+            &mut self.rsa[..n],
+            &mut self.w[..n],
+            &mut self.d[..n],
+        );
         for i in 0..n {
-            self.w[i] = v.w(i, a[i]);
-            self.d[i] = v.mdt[i] / a[i];
+            let ia = 1.0 / a[i];
+            let rsa = ia.sqrt();
+            ias[i] = ia;
+            rsas[i] = rsa;
+            w[i] = g[i] * rsa;
+            d[i] = mdt[i] * ia;
         }
+        let (k, ihr) = (&mut self.k[..n - 1], &v.ihr[..n - 1]);
         for e in 0..n - 1 {
-            self.k[e] = (self.w[e] + self.w[e + 1]) * v.ihr[e];
+            k[e] = (w[e] + w[e + 1]) * ihr[e];
         }
-        self.delta[0] = 0.0;
-        self.delta[n - 1] = 0.0;
+        let delta = &mut self.delta[..n];
+        delta[0] = 0.0;
+        delta[n - 1] = 0.0;
         for i in 1..n - 1 {
-            let kq = self.k[i - 1] * (q[i] - q[i - 1]) + self.k[i] * (q[i] - q[i + 1]);
-            self.delta[i] = -kq / self.d[i];
+            let kq = k[i - 1] * (q[i] - q[i - 1]) + k[i] * (q[i] - q[i + 1]);
+            delta[i] = -kq * a[i] * imdt[i];
         }
     }
 
@@ -106,64 +134,108 @@ impl ViscoLin {
         if n < 3 {
             return;
         }
-        for i in 1..n - 1 {
-            let (kl, kr) = (self.k[i - 1], self.k[i]);
-            let diag = self.d[i] + kl + kr;
-            let (den, rhs) = if i == 1 {
-                (diag, b[i])
-            } else {
-                (diag + kl * self.c[i - 1], b[i] + kl * self.r[i - 1])
-            };
-            self.c[i] = -kr / den;
-            self.r[i] = rhs / den;
+        self.c[..n - 1].copy_from_slice(&self.k);
+        self.r.copy_from_slice(&self.d);
+        let (m, xm) = eliminate(&mut self.c, &mut self.r, |i, _, _| b[i]);
+        back_substitute(&self.c, &self.r, m, xm, |i, x| b[i] = x);
+    }
+}
+
+/// Forward elimination of `T x = b` (`T_ii = d_i + k_{i-1} + k_i`, `T_{i,i+1} = -k_i`, rows
+/// `1..=n-2`) from both ends at once, two independent chains the processor overlaps: rows
+/// `1..=m` from the top (`x_i = r_i - c_i x_{i+1}`), rows `m+1..=n-2` from the bottom
+/// (`x_j = r_j - c_j x_{j-1}`). On entry `c` holds `k` (per element) and `r` holds `d`; on exit
+/// the eliminated off-diagonal and right-hand side. `rhs(i, k_{i-1}, k_i)` is row i's right-hand
+/// side. Returns `m` and `x_m`. Each chain costs one multiply-add and one division per row.
+#[inline(always)]
+fn eliminate(c: &mut [f64], r: &mut [f64], rhs: impl Fn(usize, f64, f64) -> f64) -> (usize, f64) {
+    let n = r.len();
+    let ni = n - 2;
+    let m = ni.div_ceil(2);
+    let (mut kt, mut ct, mut rt) = (c[0], 0.0, 0.0); // top: k_{i-1}, c_{i-1}, r_{i-1}
+    let (mut kb, mut cb, mut rb) = (c[n - 2], 0.0, 0.0); // bottom: k_j, c_{j+1}, r_{j+1}
+    for t in 0..m {
+        let i = 1 + t;
+        let j = n - 2 - t;
+        // (every read before the writes: in the last pass the two rows may be neighbours)
+        let (kr, di) = (c[i], r[i]);
+        let (kl, dj) = (c[j - 1], r[j]);
+        let inv = 1.0 / (di + kt + kr + kt * ct);
+        ct = -kr * inv;
+        rt = (rhs(i, kt, kr) + kt * rt) * inv;
+        if j > m {
+            let inv_b = 1.0 / (dj + kl + kb + kb * cb);
+            cb = -kl * inv_b;
+            rb = (rhs(j, kl, kb) + kb * rb) * inv_b;
+            c[j] = cb;
+            r[j] = rb;
+            kb = kl;
         }
-        b[n - 2] = self.r[n - 2];
-        for i in (1..n - 2).rev() {
-            b[i] = self.r[i] - self.c[i] * b[i + 1];
+        c[i] = ct;
+        r[i] = rt;
+        kt = kr;
+    }
+    // where the halves meet: x_m = r_m - c_m x_{m+1}, x_{m+1} = r_{m+1} - c_{m+1} x_m
+    let xm = if m < ni {
+        (r[m] - c[m] * r[m + 1]) / (1.0 - c[m] * c[m + 1])
+    } else {
+        r[m]
+    };
+    (m, xm)
+}
+
+/// Back substitution after [`eliminate`], outward from row `m` (two chains); `out(i, x_i)`
+/// receives every interior row's solution.
+#[inline(always)]
+fn back_substitute(c: &[f64], r: &[f64], m: usize, xm: f64, mut out: impl FnMut(usize, f64)) {
+    let ni = r.len() - 2;
+    let (mut up, mut down) = (xm, xm);
+    out(m, xm);
+    for t in 1..m.max(ni - m + 1) {
+        if m > t {
+            let i = m - t;
+            up = r[i] - c[i] * up;
+            out(i, up);
+        }
+        if m + t <= ni {
+            let j = m + t;
+            down = r[j] - c[j] * down;
+            out(j, down);
         }
     }
 }
 
 /// The viscous correction of `q` (interior nodes) in place, from the areas `a` after the
 /// elastic step; `c` and `r` are scratch of the vessel's length.
+///
+/// Two passes without a dependency from node to node (`w` then `k` into `c`, `d` into `r`),
+/// then [`eliminate`] and [`back_substitute`] of `T delta = -K Q*`, the correction added as it
+/// comes.
 pub(crate) fn correct(v: &Visco, a: &[f64], q: &mut [f64], c: &mut [f64], r: &mut [f64]) {
     let n = a.len();
     if n < 3 {
         return;
     }
-    // forward elimination of T delta = -K Q*, with w and k on the fly
-    let mut wl = v.w(0, a[0]);
-    let mut wi = v.w(1, a[1]);
-    let mut kl = (wl + wi) * v.ihr[0];
-    for i in 1..n - 1 {
-        let wr = v.w(i + 1, a[i + 1]);
-        let kr = (wi + wr) * v.ihr[i];
-        let diag = v.mdt[i] / a[i] + kl + kr;
-        let rhs = -(kl * (q[i] - q[i - 1]) + kr * (q[i] - q[i + 1]));
-        let (den, rhs) = if i == 1 {
-            (diag, rhs)
-        } else {
-            (diag + kl * c[i - 1], rhs + kl * r[i - 1])
-        };
-        c[i] = -kr / den;
-        r[i] = rhs / den;
-        wl = wi;
-        wi = wr;
-        kl = kr;
+    let (c, r) = (&mut c[..n], &mut r[..n]);
+    let (g, mdt, ihr) = (&v.g[..n], &v.mdt[..n], &v.ihr[..n - 1]);
+    for i in 0..n {
+        c[i] = g[i] / a[i].sqrt();
+        r[i] = mdt[i] / a[i];
     }
-    let _ = wl;
-    // back substitution, the correction added as it comes
-    let mut next = r[n - 2];
-    q[n - 2] += next;
-    for i in (1..n - 2).rev() {
-        next = r[i] - c[i] * next;
-        q[i] += next;
+    for e in 0..n - 1 {
+        c[e] = (c[e] + c[e + 1]) * ihr[e];
     }
+    let qs: &[f64] = q;
+    let (m, xm) = eliminate(c, r, |i, kl, kr| {
+        -(kl * (qs[i] - qs[i - 1]) + kr * (qs[i] - qs[i + 1]))
+    });
+    back_substitute(c, r, m, xm, |i, x| q[i] += x);
 }
 
 /// Tangent of [`correct`]: `(a, q)` is the state after the step (`lin` filled from it by
 /// [`ViscoLin::at`]); on entry `dq` holds the tangent of `Q*` (all nodes), on exit that of `Q`;
 /// `da` is the tangent of `A^{n+1}`, `dgamma` and `da0` those of the coefficient and the rest area.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn correct_tangent(
     v: &Visco,
     lin: &mut ViscoLin,
@@ -178,31 +250,36 @@ pub(crate) fn correct_tangent(
     if n < 3 {
         return;
     }
-    // dw_i = dGamma_i / (A0_i sqrt(A_i)) - w_i dA0_i / A0_i - w_i dA_i / (2 A_i)
-    let dw: Vec<f64> = (0..n)
-        .map(|i| {
-            let s = v.ia0[i] / a[i].sqrt();
-            s * dgamma[i] - lin.w[i] * da0[i] * v.ia0[i] - 0.5 * lin.w[i] * da[i] / a[i]
-        })
-        .collect();
-    let dk: Vec<f64> = (0..n - 1).map(|e| (dw[e] + dw[e + 1]) * v.ihr[e]).collect();
+    // dw_i = dGamma_i / (A0_i sqrt(A_i)) - w_i dA0_i / A0_i - w_i dA_i / (2 A_i), in y
+    let mut dw = std::mem::take(&mut lin.y);
+    for i in 0..n {
+        let s = v.ia0[i] * lin.rsa[i];
+        dw[i] = s * dgamma[i] - lin.w[i] * da0[i] * v.ia0[i] - 0.5 * lin.w[i] * da[i] * lin.ia[i];
+    }
     // in correction form, T (dQ - dQ*) = -K dQ* - dD delta - dK Q (K dQ* with the end
     // values' columns; dD_i = -d_i dA_i / A_i), exact where K, dK and delta vanish
-    let mut b = vec![0.0; n];
+    let mut b = std::mem::take(&mut lin.x);
     for i in 1..n - 1 {
+        let (dkl, dkr) = (
+            (dw[i - 1] + dw[i]) * v.ihr[i - 1],
+            (dw[i] + dw[i + 1]) * v.ihr[i],
+        );
         let kdq = lin.k[i - 1] * (dq[i] - dq[i - 1]) + lin.k[i] * (dq[i] - dq[i + 1]);
-        let dkq = dk[i - 1] * (q[i] - q[i - 1]) + dk[i] * (q[i] - q[i + 1]);
-        b[i] = -kdq + lin.d[i] * lin.delta[i] * da[i] / a[i] - dkq;
+        let dkq = dkl * (q[i] - q[i - 1]) + dkr * (q[i] - q[i + 1]);
+        b[i] = -kdq + lin.d[i] * lin.delta[i] * da[i] * lin.ia[i] - dkq;
     }
     lin.solve(&mut b);
     for i in 1..n - 1 {
         dq[i] += b[i];
     }
+    lin.x = b;
+    lin.y = dw;
 }
 
 /// Reverse of [`correct`]: `(a, q)` is the state after the step (`lin` filled from it). On entry
 /// `(abar, qbar)` is the adjoint of `(A^{n+1}, Q)`; on exit that of `(A^{n+1}, Q*)`: the
 /// adjoints of the coefficient and of the rest area are added to `gbar`, `a0bar`.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn correct_vjp(
     v: &Visco,
     lin: &mut ViscoLin,
@@ -218,34 +295,56 @@ pub(crate) fn correct_vjp(
         return;
     }
     // mu = T^{-1} qbar_I (T is symmetric), mu = 0 at the end nodes
-    let mut mu = vec![0.0; n];
+    let mut mu = std::mem::take(&mut lin.x);
     mu[1..n - 1].copy_from_slice(&qbar[1..n - 1]);
     lin.solve(&mut mu);
     mu[0] = 0.0;
     mu[n - 1] = 0.0;
+    let (d, delta, ia, rsa, w) = (
+        &lin.d[..n],
+        &lin.delta[..n],
+        &lin.ia[..n],
+        &lin.rsa[..n],
+        &lin.w[..n],
+    );
+    let (abar, qbar, gbar, a0bar, q) = (
+        &mut abar[..n],
+        &mut qbar[..n],
+        &mut gbar[..n],
+        &mut a0bar[..n],
+        &q[..n],
+    );
     if !v.zero {
         // (for a zero coefficient these are exactly qbar and nothing: left alone)
         qbar[0] += lin.k[0] * mu[1];
         qbar[n - 1] += lin.k[n - 2] * mu[n - 2];
         for i in 1..n - 1 {
-            qbar[i] = lin.d[i] * mu[i];
-            abar[i] += mu[i] * lin.d[i] * lin.delta[i] / a[i];
+            qbar[i] = d[i] * mu[i];
+            abar[i] += mu[i] * d[i] * delta[i] * ia[i];
         }
     }
-    let mut wbar = vec![0.0; n];
+    // kbar per element (in y), then wbar_i = kbar_{i-1} + kbar_i (0 beyond the ends)
+    let kbar = &mut lin.y[..n];
+    let ihr = &v.ihr[..n - 1];
     for e in 0..n - 1 {
-        let kbar = -(mu[e] - mu[e + 1]) * (q[e] - q[e + 1]) * v.ihr[e];
-        wbar[e] += kbar;
-        wbar[e + 1] += kbar;
+        kbar[e] = -(mu[e] - mu[e + 1]) * (q[e] - q[e + 1]) * ihr[e];
     }
+    let ia0 = &v.ia0[..n];
     for i in 0..n {
-        let s = v.ia0[i] / a[i].sqrt();
-        gbar[i] += wbar[i] * s;
+        let wbar = if i == 0 {
+            kbar[0]
+        } else if i == n - 1 {
+            kbar[n - 2]
+        } else {
+            kbar[i - 1] + kbar[i]
+        };
+        gbar[i] += wbar * ia0[i] * rsa[i];
         if !v.zero {
-            a0bar[i] -= wbar[i] * lin.w[i] * v.ia0[i];
-            abar[i] -= 0.5 * wbar[i] * lin.w[i] / a[i];
+            a0bar[i] -= wbar * w[i] * ia0[i];
+            abar[i] -= 0.5 * wbar * w[i] * ia[i];
         }
     }
+    lin.x = mu;
 }
 
 #[cfg(test)]
@@ -254,7 +353,10 @@ mod tests {
 
     /// A vessel of 9 nodes on a non-uniform mesh with a varying coefficient and state.
     fn case() -> (Visco, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-        let n = 9;
+        case_n(9)
+    }
+
+    fn case_n(n: usize) -> (Visco, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
         let h: Vec<f64> = (0..n - 1).map(|e| 0.3 + 0.05 * (e as f64).sin()).collect();
         let a0: Vec<f64> = (0..n).map(|i| 1.0 + 0.1 * (i as f64 * 0.7).cos()).collect();
         let gamma: Vec<f64> = (0..n)
@@ -294,17 +396,20 @@ mod tests {
 
     #[test]
     fn the_correction_solves_the_implicit_equation_and_keeps_the_ends() {
-        let (v, _, _, a, q) = case();
-        let out = run(&v, &a, &q);
-        assert!(
-            residual(&v, &a, &q, &out) < 1e-13,
-            "{}",
-            residual(&v, &a, &q, &out)
-        );
-        assert_eq!(out[0].to_bits(), q[0].to_bits());
-        assert_eq!(out[8].to_bits(), q[8].to_bits());
-        // the correction is not nothing (the test could otherwise pass on the identity)
-        assert!((1..8).any(|i| (out[i] - q[i]).abs() > 1e-3 * q[i].abs()));
+        // odd and even interior counts (the elimination runs from both ends)
+        for n in [3usize, 4, 5, 9, 10, 65] {
+            let (v, _, _, a, q) = case_n(n);
+            let out = run(&v, &a, &q);
+            let res = residual(&v, &a, &q, &out);
+            assert!(res < 1e-13, "n {n}: {res}");
+            assert_eq!(out[0].to_bits(), q[0].to_bits());
+            assert_eq!(out[n - 1].to_bits(), q[n - 1].to_bits());
+            // the correction is not nothing (the test could otherwise pass on the identity)
+            assert!(
+                (1..n - 1).any(|i| (out[i] - q[i]).abs() > 1e-3 * q[i].abs()),
+                "n {n}"
+            );
+        }
     }
 
     #[test]
