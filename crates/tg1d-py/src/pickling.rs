@@ -77,14 +77,11 @@ pub(crate) fn problem_from_json(s: &str) -> Result<PyProblem> {
 /// been edited by hand: the core must never see unchecked values).
 pub(crate) fn revalidate_vessel(v: Vessel) -> Result<Vessel> {
     let mesh = Mesh::from_nodes(v.mesh.z().to_vec())?;
-    match v.beta {
-        Some(b) => Ok(Vessel::with_beta(
-            mesh, v.a0, b, v.alpha, v.kr, v.rho, v.pext,
-        )?),
-        None => Ok(Vessel::new(
-            mesh, v.a0, v.beta0, v.beta1, v.alpha, v.kr, v.rho, v.pext,
-        )?),
-    }
+    let rebuilt = match v.beta {
+        Some(b) => Vessel::with_beta(mesh, v.a0, b, v.alpha, v.kr, v.rho, v.pext)?,
+        None => Vessel::new(mesh, v.a0, v.beta0, v.beta1, v.alpha, v.kr, v.rho, v.pext)?,
+    };
+    Ok(rebuilt.with_wall_viscosity(v.wall_viscosity)?)
 }
 
 /// A deserialized problem passed again through the core's constructors.
