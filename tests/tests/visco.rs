@@ -7,6 +7,7 @@
 //! linearized visco-elastic tube; a huge coefficient stays stable at the elastic time step; a
 //! noise-free twin recovers the coefficient (and a stiffness) from flux and pressure at two sites.
 
+use nalgebra::Complex;
 use tg1d_core::adjoint::{
     gradient, gradient_network, misfit, misfit_network, tangent, tangent_network, InputVector,
 };
@@ -329,10 +330,18 @@ fn wall_viscosity_gradients_match_central_differences() {
     );
 }
 
-/// A uniform tube of 1 cm^2, `c0 = sqrt(beta0 beta1 / rho) = 316 cm/s`, no friction, a small
-/// harmonic inflow at `f` Hz (ramped in over 0.1 s), a non-reflecting outlet; returns the flux
-/// amplitudes at `sites` (cm) over the last `n_per` periods of `t_end`.
-fn harmonic_tube(gamma: f64, f: f64, sites: &[f64], t_end: f64, dt: f64, h: f64) -> Vec<f64> {
+/// A uniform tube of 80 cm, 1 cm^2, `c0 = sqrt(beta0 beta1 / rho) = 316 cm/s`, no friction, a
+/// small harmonic inflow at `f` Hz (ramped in over 0.1 s), a non-reflecting outlet; returns the
+/// complex amplitude of the flux, its projection on `exp(i w t)` over the last 10 periods of
+/// `t_end`, at `sites` (cm), and the largest |Q| of the run.
+fn harmonic_tube(
+    gamma: f64,
+    f: f64,
+    sites: &[f64],
+    t_end: f64,
+    dt: f64,
+    h: f64,
+) -> (Vec<Complex<f64>>, f64) {
     let (len, a0, b0, rho) = (80.0, 1.0, 2e5, 1.0);
     let n_el = (len / h).round() as usize;
     let mesh = Mesh::uniform(0.0, len, n_el).unwrap();
@@ -352,55 +361,74 @@ fn harmonic_tube(gamma: f64, f: f64, sites: &[f64], t_end: f64, dt: f64, h: f64)
     let n_steps = (t_end / dt).round() as usize;
     let p = Problem::new(v, inflow, Condition::NonReflecting, dt, n_steps, None).unwrap();
     let tr = tg1d_core::forward::simulate(&p, 1).unwrap();
-    let n_per = 10.0;
-    let k0 = ((t_end - n_per / f) / dt).round() as usize;
-    sites
+    let k0 = ((t_end - 10.0 / f) / dt).round() as usize;
+    let amp = sites
         .iter()
         .map(|&z| {
             let i = (z / h).round() as usize;
-            let s2: f64 = (k0..n_steps).map(|k| tr.flux[k * n + i].powi(2)).sum();
-            (2.0 * s2 / (n_steps - k0) as f64).sqrt()
+            let s: Complex<f64> = (k0..n_steps)
+                .map(|k| Complex::from_polar(tr.flux[k * n + i], w * tr.t[k]))
+                .sum();
+            s * (2.0 / (n_steps - k0) as f64)
         })
-        .collect()
+        .collect();
+    (amp, tr.flux.iter().fold(0.0f64, |m, x| m.max(x.abs())))
+}
+
+/// The wavenumber from amplitudes `x` at sites `d` apart: any `a exp(i k z) + b exp(-i k z)` (the
+/// wave and its reflection from the outlet) has `x_{j+1} + x_{j-1} = 2 cos(k d) x_j`; least
+/// squares for `cos(k d)`, the root with `Re k > 0`.
+fn wavenumber(x: &[Complex<f64>], d: f64) -> Complex<f64> {
+    let (mut num, mut den) = (Complex::new(0.0, 0.0), 0.0);
+    for j in 1..x.len() - 1 {
+        num += x[j].conj() * (x[j + 1] + x[j - 1]);
+        den += 2.0 * x[j].norm_sqr();
+    }
+    let k = (num / den).acos() / d;
+    if k.re > 0.0 {
+        k
+    } else {
+        -k
+    }
 }
 
 #[test]
-fn a_harmonic_wave_is_damped_as_the_linear_dispersion_relation_says() {
+fn a_harmonic_wave_is_damped_and_carried_as_the_linear_dispersion_relation_says() {
     // linearized: q_tt = c0^2 q_zz + nu q_zzt, nu = Gamma / (rho sqrt(A0)); for q ~ exp(i(kz -
-    // w t)): k^2 (c0^2 - i w nu) = w^2, and the amplitude falls as exp(-Im(k) z)
+    // w t)): k^2 (c0^2 - i w nu) = w^2 (docs/model.md §14; scripts/visco_dispersion.py runs
+    // more frequencies and the refinement, docs/validation-visco.md)
     let (f, c0) = (20.0, (2e5f64 * 0.5).sqrt());
     let w = 2.0 * std::f64::consts::PI * f;
-    let sites = [20.0, 60.0];
-    let (dt, h) = (1e-4, 0.2);
-    let elastic = harmonic_tube(0.0, f, &sites, 1.0, dt, h);
+    let sites: Vec<f64> = (0..31).map(|j| 10.0 + 2.0 * j as f64).collect();
+    let (dt, h, t_end) = (1e-4, 0.2, 1.1);
+    let k_el = wavenumber(&harmonic_tube(0.0, f, &sites, t_end, dt, h).0, 2.0);
     for gamma in [10.0, 30.0] {
         let nu = gamma; // rho = 1, A0 = 1
-                        // k = w / sqrt(c0^2 - i w nu): Im k from the principal square root
-        let (re, im) = (c0 * c0, -w * nu);
-        let modulus = (re * re + im * im).sqrt();
-        let (sr, si) = (
-            ((modulus + re) / 2.0).sqrt(),
-            -((modulus - re) / 2.0).sqrt(),
-        );
-        let im_k = -w * si / (sr * sr + si * si);
-        let theory = im_k * (sites[1] - sites[0]);
-        let amp = harmonic_tube(gamma, f, &sites, 1.0, dt, h);
-        // the elastic run's own (numerical) change over the same distance is taken out
-        let measured = (amp[0] / amp[1]).ln() - (elastic[0] / elastic[1]).ln();
-        let rel = (measured - theory).abs() / theory;
+        let k_th = w / Complex::new(c0 * c0, -w * nu).sqrt();
+        let k = wavenumber(&harmonic_tube(gamma, f, &sites, t_end, dt, h).0, 2.0);
+        let decay = (k.im - k_el.im) * 40.0;
+        let rel = (decay - k_th.im * 40.0).abs() / (k_th.im * 40.0);
+        let rel_c = (w / k.re - w / k_th.re).abs() / (w / k_th.re);
         println!(
-            "Gamma {gamma}: decay over 40 cm {measured:.5} (theory {theory:.5}, rel {rel:.2e}); elastic {:.2e}",
-            (elastic[0] / elastic[1]).ln()
+            "Gamma {gamma}: decay over 40 cm {decay:.5} (theory {:.5}, rel {rel:.2e}); speed {:.3} (theory {:.3}, rel {rel_c:.1e}); elastic decay {:.1e}",
+            k_th.im * 40.0,
+            w / k.re,
+            w / k_th.re,
+            k_el.im * 40.0
         );
-        assert!(rel < 0.02, "Gamma {gamma}: {measured} vs {theory}");
+        // (measured 5e-4 and 1.5e-3: the splitting is first order in dt, docs/validation-visco.md)
+        assert!(rel < 3e-3, "Gamma {gamma}: {decay} vs {}", k_th.im * 40.0);
+        assert!(
+            rel_c < 1e-4,
+            "Gamma {gamma}: speed {} vs {}",
+            w / k.re,
+            w / k_th.re
+        );
     }
     // a coefficient 1e4 times larger at the same (elastic) time step stays bounded: the
     // viscous step is unconditionally stable
-    let amp = harmonic_tube(1e5, f, &sites, 0.3, dt, h);
-    assert!(
-        amp.iter().all(|a| a.is_finite() && *a <= 1.0 + 1e-9),
-        "{amp:?}"
-    );
+    let (_, qmax) = harmonic_tube(1e5, f, &sites, 0.6, dt, h);
+    assert!(qmax.is_finite() && qmax <= 1.0 + 1e-9, "{qmax}");
 }
 
 /// Flux and pressure at the midpoint nodes of the parent and the first child, every 20 steps:
