@@ -529,7 +529,8 @@ fn a_junction_that_cannot_converge_is_a_typed_error_naming_it() {
 }
 
 /// A random tree of up to 20 vessels: each new vessel starts at the end of a random earlier one
-/// that has fewer than three children; random conditions at the free ends; random parameters.
+/// that has fewer than three children; random conditions at the free ends; random parameters,
+/// about a third of the vessels with a visco-elastic wall.
 fn random_network(seed: u64, n: usize, dt: f64) -> std::result::Result<NetProblem, Tg1dError> {
     random_network_with(seed, n, dt, None)
 }
@@ -561,17 +562,23 @@ fn random_network_with(
                 0.4 + 0.3 * rng.uniform()
             };
             let beta1 = beta1_all.unwrap_or(beta1);
-            (
-                names[v].clone(),
-                tapered(
-                    0.3 + rng.uniform(),
-                    3 + (rng.uniform() * 10.0) as usize,
-                    (a, a * (0.8 + 0.3 * rng.uniform())),
-                    (b, b * (0.8 + 0.4 * rng.uniform())),
-                    beta1,
-                    PEXT,
-                ),
-            )
+            let ves = tapered(
+                0.3 + rng.uniform(),
+                3 + (rng.uniform() * 10.0) as usize,
+                (a, a * (0.8 + 0.3 * rng.uniform())),
+                (b, b * (0.8 + 0.4 * rng.uniform())),
+                beta1,
+                PEXT,
+            );
+            // a third of the vessels visco-elastic (docs/model.md §14)
+            let ves = if rng.uniform() < 0.35 {
+                let n = ves.mesh.n_nodes();
+                ves.with_wall_viscosity(vec![50.0 * rng.uniform(); n])
+                    .unwrap()
+            } else {
+                ves
+            };
+            (names[v].clone(), ves)
         })
         .collect();
     let t_end = dt * 200.0;
