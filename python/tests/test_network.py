@@ -320,3 +320,37 @@ def test_misfit_gradient_estimate_and_batch_take_per_vessel_observation_lists():
         problem.misfit([obs[0], 3.0])
     with pytest.raises(tg1d.InputError, match="empty list"):
         problem.gradient([], wrt=["c2.rt"])
+
+
+def test_a_shared_factor_is_a_parameter_by_name():
+    problem = tg1d.Problem(bifurcation("static"), dt=DT, n_steps=N_STEPS)
+    obs = obs_for(problem)
+    kids = tg1d.factor("kids", ["c1.beta0", "c2.beta0"])
+    assert kids == "kids=c1.beta0+c2.beta0"
+    assert problem.get_param(kids) == 1.0 and problem.get_param(kids).shape == ()
+    scaled = problem.with_params(**{kids: 1.1})
+    for v in ("c1", "c2"):
+        assert np.allclose(scaled.network.vessels[v].beta0, 1.1 * problem.network.vessels[v].beta0, rtol=1e-15)
+    assert np.array_equal(scaled.network.vessels["p"].beta0, problem.network.vessels["p"].beta0)
+    J, g = problem.gradient(obs, wrt=[kids, "p.beta0"])
+    # the factor's gradient is the members' gradients along their values
+    _, every = problem.gradient(obs, wrt=["c1.beta0", "c2.beta0"])
+    via = sum(float(every[f"{v}.beta0"] @ problem.network.vessels[v].beta0) for v in ("c1", "c2"))
+    assert float(g[kids]) == pytest.approx(via, rel=1e-12)
+    h = 1e-4
+    fd = (problem.with_params(**{kids: 1 + h}).misfit(obs).J - problem.with_params(**{kids: 1 - h}).misfit(obs).J) / (2 * h)
+    assert float(g[kids]) == pytest.approx(fd, rel=1e-6)
+    # estimated by name, the result keyed by the same name
+    truth = problem.with_params(**{kids: 1.15})
+    sim = truth.simulate(every=1)
+    data = []
+    for name in ("p", "c1"):
+        z = problem.network.vessels[name].z
+        data.append(tg1d.Observations(z=[z[len(z) // 2]], t=sim.t[20::20], flux=sim[name].flux[20::20, len(z) // 2:len(z) // 2 + 1],
+                                      vessel=name))
+    res = tg1d.estimate(problem, data, params={kids: (0.5, 2.0)})
+    assert res.success and float(res.params[kids]) == pytest.approx(1.15, rel=1e-6)
+    with pytest.raises(tg1d.InputError, match="is itself a factor"):
+        problem.get_param("a=c1.beta0+b=c2.beta0")
+    with pytest.raises(tg1d.InputError, match="label"):
+        tg1d.factor("a=b", ["c1.beta0"])

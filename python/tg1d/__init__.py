@@ -60,6 +60,21 @@ from ._tg1d import (
 from ._result import EstimateResult, estimate, estimate_batch, load_result
 from .study import run_study, study_row
 
+
+def factor(label: str, members: "list[str] | tuple[str, ...]") -> str:
+    """The name of one factor shared by several network inputs (docs/model.md section 9), for
+    ``params=``, ``wrt=``, ``get_param`` and ``with_params``: ``x_m = s x_m^base`` for every
+    member ``"<vessel>.<name>"``, ``s = 1`` the problem it is applied to.
+
+    >>> tg1d.factor("kids", ["c1.beta0", "c2.beta0"])
+    'kids=c1.beta0+c2.beta0'
+    """
+    if not isinstance(label, str) or not label or "=" in label or "+" in label:
+        raise InputError("invalid input `label`: give a non-empty str without '=' or '+'")
+    if isinstance(members, str) or not members or not all(isinstance(m, str) for m in members):
+        raise InputError("invalid input `members`: give a list of \"<vessel>.<name>\" strs")
+    return f"{label}=" + "+".join(members)
+
 __all__ = [
     # model
     "Vessel",
@@ -78,6 +93,7 @@ __all__ = [
     "PeriodicResult",
     "identifiability",
     "load_openbf",
+    "factor",
     "Observations",
     "CuffPressure",
     "MeanFlow",

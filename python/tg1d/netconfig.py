@@ -47,6 +47,7 @@ package: ``tg1d/examples/bifurcation.toml``.
     max_iter = 50
     [estimate.params]           # "<vessel>.<name>" = [lo, hi] ...
     "iliac_L.r2" = [1e3, 1e5]
+    "kids=iliac_L.beta0+iliac_R.beta0" = [0.5, 2.0]   # one factor shared by several inputs
     iliac_R.r2 = [1e3, 1e5]     # ... or the same as a dotted key
     [estimate.x0]               # optional starts, the same names
     "iliac_L.r2" = 2e4
@@ -176,6 +177,11 @@ def _flatten(path: Path, key: str, table: Any) -> Dict[str, Any]:
 
 def _net_param_name(vessels: Dict[str, Any]):
     def check(path: Path, key: str, name: str) -> None:
+        if "=" in name:
+            # a shared factor "<label>=<vessel>.<name>+..." (tg1d.factor): each member checked
+            for m in name.split("=", 1)[1].split("+"):
+                check(path, key, m.strip())
+            return
         vessel, dot, pname = name.rpartition(".")
         if not dot:
             raise _err(path, key, f"a network parameter is named \"<vessel>.<name>\", e.g. \"{next(iter(vessels))}.beta0\"")

@@ -825,6 +825,10 @@ fn network_parameter_names_are_checked() {
         ("beta0", vec!["<vessel>.<name>"]),
         ("x.beta0", vec!["'x' is no vessel"]),
         ("p.nope", vec!["p.parameter name", "unknown parameter"]),
+        ("=p.beta0", vec!["with a label before the '='"]),
+        ("f=p.beta0+", vec!["<vessel>.<name>"]),
+        ("f=p.beta0+g=c1.beta0", vec!["is itself a factor"]),
+        ("f=p.beta0+x.r2", vec!["'x' is no vessel"]),
     ] {
         let e = NetParam::parse(net, name).unwrap_err().to_string();
         for w in words {
@@ -846,6 +850,11 @@ fn network_parameter_names_are_checked() {
     ];
     let e = NetParamSet::new(&p, &dup).unwrap_err().to_string();
     assert!(e.contains("named twice"), "{e}");
+    // a factor written as text is the factor built in code
+    assert_eq!(
+        NetParam::parse(net, " f = c1.beta0 + c2.beta0").unwrap(),
+        NetParam::factor(net, "f", &["c1.beta0", "c2.beta0"]).unwrap()
+    );
 }
 
 /// The aortic bifurcation of Boileau et al. 2015 (benchmark test 4; data/reference README):
@@ -1076,10 +1085,18 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
     for (x, t) in res.x.iter().zip(truth_x) {
         assert!((x / t - 1.0).abs() < 1e-4, "{:?} vs {truth_x:?}", res.x);
     }
+    // a factor's name is what NetParam::parse reads back
     assert_eq!(
         res.names,
-        vec!["parent stiffness", "children stiffness", "c2.rt"]
+        vec![
+            "parent stiffness=p.beta0",
+            "children stiffness=c1.beta0+c2.beta0",
+            "c2.rt"
+        ]
     );
+    for (n, q) in res.names.iter().zip(&params) {
+        assert_eq!(&NetParam::parse(net, n).unwrap(), q);
+    }
     assert!(res.nfev >= res.njev && res.history.len() == res.nit as usize + 1);
 }
 

@@ -620,8 +620,21 @@ fn named(e: Tg1dError, vessel: &str) -> Tg1dError {
 }
 
 impl NetParam {
-    /// Parse `"<vessel>.<name>"` against the network (the last `.` separates the name).
+    /// Parse `"<vessel>.<name>"` against the network (the last `.` separates the name), or a
+    /// factor written `"<label>=<vessel>.<name>+<vessel>.<name>+..."` (what [`NetParam::name`]
+    /// gives back: `"stiffness=c1.beta0+c2.beta0"`).
     pub fn parse(net: &Network, name: &str) -> Result<NetParam> {
+        if let Some((label, members)) = name.split_once('=') {
+            let label = label.trim();
+            if label.is_empty() {
+                return Err(Tg1dError::input(
+                    "parameter name",
+                    format!("{name:?}: a factor is written \"<label>=<vessel>.<name>+...\" with a label before the '='"),
+                ));
+            }
+            let members: Vec<&str> = members.split('+').map(str::trim).collect();
+            return NetParam::factor(net, label, &members);
+        }
         let (vname, pname) = name.rsplit_once('.').ok_or_else(|| {
             Tg1dError::input(
                 "parameter name",
@@ -646,11 +659,20 @@ impl NetParam {
                 "scales no input -- name at least one \"<vessel>.<name>\"",
             ));
         }
+        if label.contains(['=', '+']) {
+            return Err(Tg1dError::input(
+                format!("factor {label:?}"),
+                "its label contains '=' or '+' -- give a label without them",
+            ));
+        }
         let members = members
             .iter()
             .map(|m| match NetParam::parse(net, m)? {
                 NetParam::Vessel { vessel, param } => Ok((vessel, param)),
-                NetParam::Factor { .. } => unreachable!("parse gives a vessel parameter"),
+                NetParam::Factor { .. } => Err(Tg1dError::input(
+                    format!("factor {label:?}"),
+                    format!("member {m:?} is itself a factor -- members are \"<vessel>.<name>\""),
+                )),
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(NetParam::Factor {
@@ -659,11 +681,26 @@ impl NetParam {
         })
     }
 
-    /// Its name: `"<vessel>.<name>"`, or the factor's label.
+    /// Its name, which [`NetParam::parse`] reads back: `"<vessel>.<name>"`, or for a factor
+    /// `"<label>=<member>+<member>+..."`.
     pub fn name(&self, net: &Network) -> String {
         match self {
             NetParam::Vessel { vessel, param } => format!("{}.{}", net.name(*vessel), param.name()),
+            NetParam::Factor { label, members } => {
+                let m: Vec<String> = members
+                    .iter()
+                    .map(|(v, q)| format!("{}.{}", net.name(*v), q.name()))
+                    .collect();
+                format!("{label}={}", m.join("+"))
+            }
+        }
+    }
+
+    /// The factor's label, or the name of a vessel parameter.
+    pub fn label(&self, net: &Network) -> String {
+        match self {
             NetParam::Factor { label, .. } => label.clone(),
+            v => v.name(net),
         }
     }
 

@@ -481,9 +481,10 @@ pub(crate) fn all_names(p: &NetProblem) -> Vec<String> {
 pub(crate) fn param_of(p: &NetProblem, name: &str) -> Result<(NetParam, Param)> {
     let q = NetParam::parse(&p.network, name)?;
     NetParamSet::new(p, std::slice::from_ref(&q))?;
+    // (the shape kind: a factor is one scalar, shaped as a scalar parameter)
     let param = match &q {
         NetParam::Vessel { param, .. } => *param,
-        NetParam::Factor { .. } => unreachable!("parse gives a vessel parameter"),
+        NetParam::Factor { .. } => Param::Alpha,
     };
     Ok((q, param))
 }
