@@ -735,3 +735,56 @@ fn agrees_with_openbf_results_for_circle_of_willis() {
         assert!(ep.is_finite() && eq.is_finite(), "{v}");
     }
 }
+
+/// `MeshRule::Balanced` (docs/model.md §10): every vessel coarsened (never refined) until its
+/// CFL number reaches the fastest vessel's margin; the same network, the same `dt`, fewer nodes,
+/// every vessel stable at that `dt`; a short run gives values.
+#[test]
+fn balanced_meshes_keep_the_time_step_and_the_stability_with_fewer_nodes() {
+    use openbf::{load_model_with, stable_dt, vessel_dt, LoadOptions, MeshRule};
+    let opts = |mesh| LoadOptions {
+        dt: None,
+        n_cycles: Some(1),
+        mesh,
+    };
+    let a = load_model_with(&file("adan56.yaml"), &opts(MeshRule::OpenBf)).unwrap();
+    let b = load_model_with(&file("adan56.yaml"), &opts(MeshRule::Balanced)).unwrap();
+    let (na, nb) = (&a.problem.network, &b.problem.network);
+    assert_eq!(a.problem.dt, b.problem.dt);
+    assert_eq!(na.len(), nb.len());
+    let nodes = |n: &tg1d_core::network::Network| -> usize {
+        (0..n.len()).map(|v| n.vessel(v).mesh.n_nodes()).sum()
+    };
+    println!(
+        "ADAN56: {} nodes on openBF's meshes, {} balanced (dt {:.4e} s)",
+        nodes(na),
+        nodes(nb),
+        b.problem.dt
+    );
+    assert!(nodes(nb) < nodes(na));
+    // every vessel: no finer than openBF's, stable at dt, and at the margin unless capped
+    for v in 0..na.len() {
+        let (va, vb) = (na.vessel(v), nb.vessel(v));
+        assert_eq!(na.name(v), nb.name(v));
+        assert!(vb.mesh.n_elements() <= va.mesh.n_elements());
+        assert!(vb.mesh.n_elements() >= 5.min(va.mesh.n_elements()));
+        assert!(
+            (vb.mesh.z()[vb.mesh.n_nodes() - 1] - va.mesh.z()[va.mesh.n_nodes() - 1]).abs() < 1e-12
+        );
+    }
+    assert!(stable_dt(nb) >= b.problem.dt * (1.0 - 1e-12));
+    let m = 0.0;
+    let tight = (0..nb.len())
+        .filter(|&v| nb.vessel(v).mesh.n_elements() > 5)
+        .map(|v| b.problem.dt / vessel_dt(nb.vessel(v), m))
+        .fold(0.0, f64::max);
+    assert!(tight > 0.5, "some vessel is near the margin ({tight})");
+    assert!(
+        b.notes.iter().any(|n| n.contains("meshes balanced")),
+        "{:?}",
+        b.notes
+    );
+    let short = NetProblem::new(nb.clone(), b.problem.dt, 400, None).unwrap();
+    let tr = simulate_network(&short, 100).unwrap();
+    assert!(tr.flux.iter().flatten().all(|q| q.is_finite()));
+}

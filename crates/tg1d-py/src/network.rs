@@ -564,14 +564,17 @@ pub(crate) fn with_params(
 }
 
 /// An openBF model (YAML, SI units) as a network problem in CGS: vessels named by `label`,
-/// openBF's meshes, the inlet file read next to the YAML, `dt` chosen stably when None (and
-/// rounded to a whole number of steps per cardiac cycle), `n_cycles` cycles (None: the file's).
+/// openBF's meshes (`mesh="openbf"`, the default) or each vessel's coarsened to its own wave
+/// speed (`mesh="balanced"`), the inlet file read next to the YAML, `dt` chosen stably when
+/// None (and rounded to a whole number of steps per cardiac cycle), `n_cycles` cycles (None:
+/// the file's).
 #[pyfunction]
-#[pyo3(signature = (path, dt=None, n_cycles=None))]
+#[pyo3(signature = (path, dt=None, n_cycles=None, mesh=None))]
 pub fn load_openbf(
     path: &Bound<'_, PyAny>,
     dt: Option<&Bound<'_, PyAny>>,
     n_cycles: Option<&Bound<'_, PyAny>>,
+    mesh: Option<&Bound<'_, PyAny>>,
 ) -> Result<crate::problem::PyProblem> {
     let path: std::path::PathBuf = path.extract().map_err(|_| {
         type_err(
@@ -584,7 +587,21 @@ pub fn load_openbf(
         None => None,
     };
     let n_cycles = crate::convert::opt_count(n_cycles, "n_cycles")?;
-    let p = tg1d_core::openbf::load(&path, dt, n_cycles)?;
+    use tg1d_core::openbf::{load_model_with, LoadOptions, MeshRule};
+    let mesh = match mesh.filter(|m| !m.is_none()) {
+        None => MeshRule::OpenBf,
+        Some(m) => match text(m, "mesh")?.as_str() {
+            "openbf" => MeshRule::OpenBf,
+            "balanced" => MeshRule::Balanced,
+            other => {
+                return Err(input_err(
+                    "mesh",
+                    format!("is {other:?} -- give \"openbf\" (openBF's meshes) or \"balanced\" (each vessel's elements sized to its wave speed)"),
+                ))
+            }
+        },
+    };
+    let p = load_model_with(&path, &LoadOptions { dt, n_cycles, mesh })?.problem;
     Ok(crate::problem::PyProblem {
         kind: crate::problem::ProblemKind::Network(p),
         memory_budget: None,

@@ -11,6 +11,7 @@
 //! `src/network.jl` of its current one; differences are named):
 //!
 //! - mesh: `N = max(5, M, ceil(L / 1 mm))` uniform elements (`meshVessel`), `M` absent = 5;
+//!   [`MeshRule::Balanced`] coarsens each vessel to its own wave speed for the common `dt`;
 //! - radius: `R0`, or `Rp`/`Rd` tapered linearly in `z` (initialise.jl: `radius_slope =
 //!   (Rd - Rp)/L`, `R0[i] = radius_slope z_i + Rp`), `A0 = pi R(z)^2` at every node. (openBF's
 //!   current `vessel.jl` writes `radius_slope = (Rd - Rp)/(M - 1)` times `(i - 1) dx`, which
@@ -75,6 +76,7 @@ use crate::forward::CFL_LIMIT;
 use crate::mesh::Mesh;
 use crate::model::{Condition, Series, Vessel};
 use crate::network::{Junction, JunctionPressure, NetProblem, Network};
+use serde::{Deserialize, Serialize};
 
 mod parts;
 mod read;
@@ -186,24 +188,14 @@ pub fn load_str(
 
 /// [`load`], with what the file said about the run.
 pub fn load_model(path: &Path, dt: Option<f64>, n_cycles: Option<usize>) -> Result<OpenBfModel> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        Tg1dError::data(
-            "openBF model",
-            format!(
-                "cannot read {}: {e} -- give the path of an openBF .yaml file",
-                path.display()
-            ),
-        )
-    })?;
-    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let mut m = load_model_str(&text, &base, &path.display().to_string(), dt, n_cycles)?;
-    if m.project_name.is_empty() {
-        m.project_name = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-    }
-    Ok(m)
+    load_model_with(
+        path,
+        &LoadOptions {
+            dt,
+            n_cycles,
+            mesh: MeshRule::OpenBf,
+        },
+    )
 }
 
 /// [`load_str`], with what the file said about the run; `file` names the source in messages.
@@ -214,36 +206,100 @@ pub fn load_model_str(
     dt: Option<f64>,
     n_cycles: Option<usize>,
 ) -> Result<OpenBfModel> {
-    let docs = YamlLoader::load_from_str(yaml).map_err(|e| {
+    load_model_str_with(
+        yaml,
+        base_dir,
+        file,
+        &LoadOptions {
+            dt,
+            n_cycles,
+            mesh: MeshRule::OpenBf,
+        },
+    )
+}
+
+/// The one YAML document of a model file.
+fn one_document(yaml: &str, file: &str) -> Result<Yaml> {
+    let mut docs = YamlLoader::load_from_str(yaml).map_err(|e| {
         Tg1dError::data(
             "openBF model",
             format!("{file} is not valid YAML: {e} -- fix the syntax"),
         )
     })?;
-    let doc = match docs.as_slice() {
-        [d] => d,
-        [] => {
-            return Err(Tg1dError::data(
-                "openBF model",
-                format!("{file} is empty -- give an openBF model"),
-            ))
-        }
-        _ => {
-            return Err(Tg1dError::data(
-                "openBF model",
-                format!(
-                    "{file} holds {} YAML documents -- give one model per file",
-                    docs.len()
-                ),
-            ))
-        }
-    };
+    match docs.len() {
+        1 => Ok(docs.remove(0)),
+        0 => Err(Tg1dError::data(
+            "openBF model",
+            format!("{file} is empty -- give an openBF model"),
+        )),
+        n => Err(Tg1dError::data(
+            "openBF model",
+            format!("{file} holds {n} YAML documents -- give one model per file"),
+        )),
+    }
+}
+
+/// How [`load_model_with`] meshes the vessels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MeshRule {
+    /// openBF's: `max(5, M, ceil(L / 1 mm))` uniform elements per vessel
+    #[default]
+    #[serde(rename = "openbf")]
+    OpenBf,
+    /// each vessel's elements sized to its own wave speed for the common `dt`: openBF's mesh
+    /// coarsened (never refined) until the vessel's CFL number reaches the margin the fastest
+    /// vessel sets, at least 5 elements (docs/model.md §10)
+    Balanced,
+}
+
+/// The options of [`load_model_with`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LoadOptions {
+    /// the time step (None: the stable one of the module docs)
+    pub dt: Option<f64>,
+    /// cycles (None: the file's `solver: cycles`, or [`DEFAULT_CYCLES`])
+    pub n_cycles: Option<usize>,
+    /// the meshes
+    pub mesh: MeshRule,
+}
+
+/// [`load_model`] with every option.
+pub fn load_model_with(path: &Path, opts: &LoadOptions) -> Result<OpenBfModel> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        Tg1dError::data(
+            "openBF model",
+            format!(
+                "cannot read {}: {e} -- give the path of an openBF .yaml file",
+                path.display()
+            ),
+        )
+    })?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut m = load_model_str_with(&text, &base, &path.display().to_string(), opts)?;
+    if m.project_name.is_empty() {
+        m.project_name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+    }
+    Ok(m)
+}
+
+/// [`load_model_str`] with every option.
+pub fn load_model_str_with(
+    yaml: &str,
+    base_dir: &Path,
+    file: &str,
+    opts: &LoadOptions,
+) -> Result<OpenBfModel> {
+    let doc = one_document(yaml, file)?;
     let cx = Ctx {
         file,
         base_dir,
         notes: Default::default(),
     };
-    cx.model(doc, dt, n_cycles)
+    cx.model(&doc, opts)
 }
 
 /// Where we are, for messages.
@@ -261,7 +317,8 @@ struct Map<'y> {
 }
 
 impl<'a> Ctx<'a> {
-    fn model(&self, doc: &Yaml, dt: Option<f64>, n_cycles: Option<usize>) -> Result<OpenBfModel> {
+    fn model(&self, doc: &Yaml, opts: &LoadOptions) -> Result<OpenBfModel> {
+        let (dt, n_cycles) = (opts.dt, opts.n_cycles);
         let top = self.map(doc, "the top level".into(), TOP_KEYS, false)?;
         let project_name = self.string_opt(&top, "project_name")?.unwrap_or_default();
         let top_inlet = self.string_opt(&top, "inlet_file")?;
@@ -410,7 +467,7 @@ impl<'a> Ctx<'a> {
         // vessels
         let mut vessels = Vec::with_capacity(raws.len());
         for (label, m) in &raws {
-            vessels.push((label.clone(), self.vessel(m, rho, mu)?));
+            vessels.push((label.clone(), self.vessel(m, rho, mu, None)?));
         }
 
         // junctions, inlets, outlets
@@ -507,6 +564,10 @@ impl<'a> Ctx<'a> {
                 (period / k, k as usize)
             }
         };
+        let network = match opts.mesh {
+            MeshRule::OpenBf => network,
+            MeshRule::Balanced => self.balanced(&raws, network, dt, rho, mu)?,
+        };
         let n_steps = ((n_cycles as f64 * period / dt) - 1e-9).ceil().max(1.0) as usize;
         let problem = NetProblem::new(network, dt, n_steps, None)?;
         let order: Vec<usize> = (0..problem.network.len())
@@ -529,6 +590,72 @@ impl<'a> Ctx<'a> {
     }
 }
 
+impl<'a> Ctx<'a> {
+    /// [`MeshRule::Balanced`]: every vessel's openBF mesh coarsened to `ceil(N dt / dt_v)`
+    /// elements (`dt_v` its own stable step on openBF's mesh, [`vessel_dt`]), between 5 (or
+    /// openBF's count if smaller) and openBF's count; a note says how many nodes it saved.
+    fn balanced(
+        &self,
+        raws: &[(String, Map)],
+        network: Network,
+        dt: f64,
+        rho: f64,
+        mu: f64,
+    ) -> Result<Network> {
+        let m = inflow_speed(&network);
+        let mut spec = network.spec().clone();
+        let (mut before, mut after) = (0usize, 0usize);
+        for (label, ves) in spec.vessels.iter_mut() {
+            let n_el = ves.mesh.n_elements();
+            // the vessel's CFL number grows by N'/N: N' = ceil(N dt / dt_v) keeps it at the
+            // margin or below
+            let fit = (n_el as f64 * dt / vessel_dt(ves, m)).ceil() as usize;
+            let cells = fit.clamp(5.min(n_el), n_el);
+            before += n_el + 1;
+            after += cells + 1;
+            if cells < n_el {
+                let (_, map) = raws
+                    .iter()
+                    .find(|(l, _)| l == label)
+                    .expect("a vessel of the file");
+                *ves = self.vessel(map, rho, mu, Some(cells))?;
+            }
+        }
+        self.note(format!(
+            "meshes balanced for dt = {dt:.4e} s: {after} nodes instead of openBF's {before}"
+        ));
+        Network::try_from(spec).map_err(|e| self.err("the network", "network", format!("{e}")))
+    }
+}
+
+/// The largest peak inflow speed `max |Q| / A0` of the inlets, in units of their rest wave
+/// speed `c0`.
+fn inflow_speed(net: &Network) -> f64 {
+    let mut m: f64 = 0.0;
+    for &(v, side, ref c) in net.conditions() {
+        if let (crate::forward::Side::Inlet, Condition::Flux(s)) = (side, c) {
+            let vs = net.vessel(v);
+            let q = s.v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+            m = m.max(q / vs.a0[0] / (vs.beta0[0] * vs.beta1 / vs.rho).sqrt());
+        }
+    }
+    m
+}
+
+/// One vessel's stable step: `DT_SAFETY * CFL_LIMIT * min h / (c0 (1 + m))` over its nodes.
+pub fn vessel_dt(vs: &Vessel, m: f64) -> f64 {
+    let h = vs.mesh.h();
+    let n = vs.mesh.n_nodes();
+    let mut dt = f64::INFINITY;
+    for i in 0..n {
+        let hl = if i > 0 { h[i - 1] } else { f64::INFINITY };
+        let hr = if i + 1 < n { h[i] } else { f64::INFINITY };
+        let c = (vs.beta0[i] * vs.beta1 / vs.rho).sqrt();
+        dt = dt.min(hl.min(hr) / (c * (1.0 + m)));
+    }
+    DT_SAFETY * CFL_LIMIT * dt
+}
+
 /// Avolio's wall thickness (m) for a lumen radius `r` (m): `r (0.2802 exp(-505.3 r) + 0.1324
 /// exp(-11.14 r))` (openBF's `computeThickness`; docs/model.md §10 writes it with `r` in cm).
 pub fn avolio_h0(r: f64) -> f64 {
@@ -545,26 +672,8 @@ pub fn mesh_cells(l_si: f64, m: Option<usize>) -> usize {
 /// nodes of every vessel, `c0` the rest-state wave speed, `m` the largest peak inflow speed
 /// `max |Q| / A0` of the inlets in units of their `c0`.
 pub fn stable_dt(net: &Network) -> f64 {
-    // the inflow's peak speed at each inlet, as a fraction of the wave speed there
-    let mut m: f64 = 0.0;
-    for &(v, side, ref c) in net.conditions() {
-        if let (crate::forward::Side::Inlet, Condition::Flux(s)) = (side, c) {
-            let vs = net.vessel(v);
-            let q = s.v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-            m = m.max(q / vs.a0[0] / (vs.beta0[0] * vs.beta1 / vs.rho).sqrt());
-        }
-    }
-    let mut dt = f64::INFINITY;
-    for v in 0..net.len() {
-        let vs = net.vessel(v);
-        let h = vs.mesh.h();
-        let n = vs.mesh.n_nodes();
-        for i in 0..n {
-            let hl = if i > 0 { h[i - 1] } else { f64::INFINITY };
-            let hr = if i + 1 < n { h[i] } else { f64::INFINITY };
-            let c = (vs.beta0[i] * vs.beta1 / vs.rho).sqrt();
-            dt = dt.min(hl.min(hr) / (c * (1.0 + m)));
-        }
-    }
-    DT_SAFETY * CFL_LIMIT * dt
+    let m = inflow_speed(net);
+    (0..net.len())
+        .map(|v| vessel_dt(net.vessel(v), m))
+        .fold(f64::INFINITY, f64::min)
 }

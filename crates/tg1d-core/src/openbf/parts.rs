@@ -6,7 +6,14 @@ use super::*;
 use crate::model::Windkessel;
 
 impl<'a> Ctx<'a> {
-    pub(super) fn vessel(&self, m: &Map, rho: f64, mu: f64) -> Result<Vessel> {
+    /// The vessel of entry `m`, on openBF's mesh or on `cells` uniform elements.
+    pub(super) fn vessel(
+        &self,
+        m: &Map,
+        rho: f64,
+        mu: f64,
+        cells: Option<usize>,
+    ) -> Result<Vessel> {
         let l_si = self.positive(m, "L", "the length in m")?;
         let e = self.positive(m, "E", "Young's modulus of the wall in Pa")? * PA_TO_CGS;
         let r0 = self.num_opt(m, "R0")?;
@@ -54,7 +61,7 @@ impl<'a> Ctx<'a> {
                 return Err(self.err(&m.place, "M", format!("must be >= 1 (got {k})")));
             }
         }
-        let n_el = mesh_cells(l_si, m_file.map(|k| k as usize));
+        let n_el = cells.unwrap_or_else(|| mesh_cells(l_si, m_file.map(|k| k as usize)));
         let gamma = self
             .num_opt(m, "gamma_profile")?
             .unwrap_or(DEFAULT_GAMMA_PROFILE);
