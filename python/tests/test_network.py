@@ -354,3 +354,16 @@ def test_a_shared_factor_is_a_parameter_by_name():
         problem.get_param("a=c1.beta0+b=c2.beta0")
     with pytest.raises(tg1d.InputError, match="label"):
         tg1d.factor("a=b", ["c1.beta0"])
+
+
+def test_load_openbf_balanced_meshes_and_a_bad_mesh_name():
+    path = Path(__file__).resolve().parents[2] / "tests" / "data" / "openbf" / "adan56.yaml"
+    a = tg1d.load_openbf(path, n_cycles=1)
+    b = tg1d.load_openbf(path, n_cycles=1, mesh="balanced")
+    assert a.dt == b.dt and a.network.names == b.network.names
+    na = sum(v.z.size for v in a.network.vessels.values())
+    nb = sum(v.z.size for v in b.network.vessels.values())
+    assert nb < na
+    assert all(b.network.vessels[n].z.size <= a.network.vessels[n].z.size for n in a.network.names)
+    with pytest.raises(tg1d.InputError, match='"openbf".*"balanced"'):
+        tg1d.load_openbf(path, mesh="fine")
