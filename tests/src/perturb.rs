@@ -1,7 +1,9 @@
 //! Inputs moved along a direction, for the finite-difference and Taylor tests of the gradient
 //! (single vessels and networks), and small helpers of those tests.
 
+use crate::Rng;
 use tg1d_core::adjoint::InputVector;
+use tg1d_core::forward::Side;
 use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{NetProblem, Network};
 use tg1d_core::observe::Observations;
@@ -122,4 +124,63 @@ pub fn refs(o: &[(usize, Observations)]) -> Vec<(usize, &Observations)> {
 /// `sum over vessels of g_v . d_v`.
 pub fn net_dot(g: &[InputVector], d: &[InputVector]) -> f64 {
     g.iter().zip(d).map(|(g, d)| g.dot(d)).sum()
+}
+
+/// A random direction over every input of every vessel of `p` (the visco-elastic coefficient
+/// of a vessel that has one included), with entries scaled to their values.
+pub fn net_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
+    let mut rng = Rng::new(seed);
+    let mut d = InputVector::zeros_for_network(&p.network);
+    for (v, dv) in d.iter_mut().enumerate() {
+        let ves = p.network.vessel(v);
+        let n = ves.a0.len();
+        dv.a0 = (0..n).map(|i| 1e-3 * ves.a0[i] * rng.sym()).collect();
+        dv.beta0 = (0..n).map(|i| 1e-3 * ves.beta0[i] * rng.sym()).collect();
+        dv.beta1 = 1e-3 * rng.sym();
+        dv.alpha = 1e-3 * rng.sym();
+        dv.kr = 1e-3 * rng.sym();
+        let scale = |c: Option<&Condition>| {
+            c.and_then(|c| c.series())
+                .map_or(1.0, |s| s.v.iter().fold(1.0f64, |m, x| m.max(x.abs())))
+        };
+        let (cs, ce) = (
+            p.network.condition(v, Side::Inlet),
+            p.network.condition(v, Side::Outlet),
+        );
+        let (ss, se) = (scale(cs), scale(ce));
+        dv.inlet = (0..dv.inlet.len()).map(|_| 1e-3 * ss * rng.sym()).collect();
+        dv.outlet = (0..dv.outlet.len())
+            .map(|_| 1e-3 * se * rng.sym())
+            .collect();
+        if let Some(Condition::Windkessel(w)) = ce {
+            dv.windkessel = vec![
+                1e-3 * w.r1 * rng.sym(),
+                1e-3 * w.c * rng.sym(),
+                1e-3 * w.r2 * rng.sym(),
+            ];
+        }
+        dv.rt = [1e-3 * rng.sym(), 1e-3 * rng.sym()];
+        dv.wall_viscosity = ves
+            .wall_viscosity
+            .iter()
+            .map(|g| 3e-2 * g * rng.sym())
+            .collect();
+        dv.initial_area = (0..n).map(|i| 1e-4 * ves.a0[i] * rng.sym()).collect();
+        dv.initial_flux = (0..n).map(|_| 1e-3 * rng.sym()).collect();
+    }
+    d
+}
+
+/// The Taylor remainders `|J(x + eps d) - J(x) - eps dJ.d|` for `eps = 1, 1/2, ..., 1/16` (`jp(eps)`
+/// the perturbed misfit, `j` and `dj` the value and the directional derivative at `x`) and the
+/// rates `log2` of successive ratios (2 for an exact gradient).
+pub fn taylor_rates(j: f64, dj: f64, jp: impl Fn(f64) -> f64) -> (Vec<f64>, Vec<f64>) {
+    let rem: Vec<f64> = (0..5)
+        .map(|k| {
+            let eps = 1.0 / (1 << k) as f64;
+            (jp(eps) - j - eps * dj).abs()
+        })
+        .collect();
+    let rates = rem.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    (rem, rates)
 }

@@ -16,7 +16,9 @@ use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, Networ
 use tg1d_core::observe::Observations;
 use tg1d_core::{Mesh, Tg1dError};
 use tg1d_tests::builders::{obs_on, pulse, series, tapered, PEXT};
-use tg1d_tests::perturb::{net_dot as dot, net_perturbed as perturbed, refs};
+use tg1d_tests::perturb::{
+    net_direction as direction, net_dot as dot, net_perturbed as perturbed, refs, taylor_rates,
+};
 use tg1d_tests::Rng;
 
 const DT: f64 = 2e-5;
@@ -398,46 +400,6 @@ fn a_tube_cut_by_a_junction_converges_to_the_uncut_tube() {
     }
 }
 
-/// A random direction over every input of every vessel of `p`, with entries scaled to their
-/// values.
-fn direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
-    let mut rng = Rng::new(seed);
-    let mut d = InputVector::zeros_for_network(&p.network);
-    for (v, dv) in d.iter_mut().enumerate() {
-        let ves = p.network.vessel(v);
-        let n = ves.a0.len();
-        dv.a0 = (0..n).map(|i| 1e-3 * ves.a0[i] * rng.sym()).collect();
-        dv.beta0 = (0..n).map(|i| 1e-3 * ves.beta0[i] * rng.sym()).collect();
-        dv.beta1 = 1e-3 * rng.sym();
-        dv.alpha = 1e-3 * rng.sym();
-        dv.kr = 1e-3 * rng.sym();
-        let scale = |c: Option<&Condition>| {
-            c.and_then(|c| c.series())
-                .map_or(1.0, |s| s.v.iter().fold(1.0f64, |m, x| m.max(x.abs())))
-        };
-        let (cs, ce) = (
-            p.network.condition(v, tg1d_core::forward::Side::Inlet),
-            p.network.condition(v, tg1d_core::forward::Side::Outlet),
-        );
-        let (ss, se) = (scale(cs), scale(ce));
-        dv.inlet = (0..dv.inlet.len()).map(|_| 1e-3 * ss * rng.sym()).collect();
-        dv.outlet = (0..dv.outlet.len())
-            .map(|_| 1e-3 * se * rng.sym())
-            .collect();
-        if let Some(Condition::Windkessel(w)) = ce {
-            dv.windkessel = vec![
-                1e-3 * w.r1 * rng.sym(),
-                1e-3 * w.c * rng.sym(),
-                1e-3 * w.r2 * rng.sym(),
-            ];
-        }
-        dv.rt = [1e-3 * rng.sym(), 1e-3 * rng.sym()];
-        dv.initial_area = (0..n).map(|i| 1e-4 * ves.a0[i] * rng.sym()).collect();
-        dv.initial_flux = (0..n).map(|_| 1e-3 * rng.sym()).collect();
-    }
-    d
-}
-
 /// Observation sets on every vessel (pressure on the first).
 fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
     let t_end = p.dt * p.n_steps as f64;
@@ -490,14 +452,9 @@ fn taylor_remainder_through_junctions_falls_with_order_two() {
         let o = refs(&obs);
         let (m, g, _) = gradient_network(&p, &o, None).unwrap();
         let d = direction(&p, 5);
-        let dj = dot(&g, &d);
-        let mut rem = Vec::new();
-        for k in 0..5 {
-            let eps = 1.0 / (1 << k) as f64;
-            let jp = misfit_network(&perturbed(&p, &d, eps), &o).unwrap().j;
-            rem.push((jp - m.j - eps * dj).abs());
-        }
-        let rates: Vec<f64> = rem.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        let (rem, rates) = taylor_rates(m.j, dot(&g, &d), |eps| {
+            misfit_network(&perturbed(&p, &d, eps), &o).unwrap().j
+        });
         println!("{topo:?} {pr:?}: Taylor remainders {rem:?}, rates {rates:.3?}");
         for r in &rates {
             assert!((r - 2.0).abs() < 0.1, "{topo:?} {pr:?}: rates {rates:?}");

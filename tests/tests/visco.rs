@@ -17,7 +17,9 @@ use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network};
 use tg1d_core::params::{NetParam, NetParamSet};
 use tg1d_core::Mesh;
 use tg1d_tests::builders::{obs_on, pulse, series, tapered, PEXT};
-use tg1d_tests::perturb::{net_dot, net_perturbed, perturbed, refs};
+use tg1d_tests::perturb::{
+    net_direction as direction, net_dot, net_perturbed, perturbed, refs, taylor_rates,
+};
 use tg1d_tests::Rng;
 
 const DT: f64 = 2e-5;
@@ -99,43 +101,6 @@ fn net_obs(p: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observations)> {
             )
         })
         .collect()
-}
-
-/// A random direction in every input (the coefficient included), scaled to the values.
-fn direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
-    let mut rng = Rng::new(seed);
-    let mut d = InputVector::zeros_for_network(&p.network);
-    for (v, dv) in d.iter_mut().enumerate() {
-        let ves = p.network.vessel(v);
-        let n = ves.a0.len();
-        dv.a0 = (0..n).map(|i| 1e-3 * ves.a0[i] * rng.sym()).collect();
-        dv.beta0 = (0..n).map(|i| 1e-3 * ves.beta0[i] * rng.sym()).collect();
-        dv.beta1 = 1e-3 * rng.sym();
-        dv.alpha = 1e-3 * rng.sym();
-        dv.kr = 1e-3 * rng.sym();
-        dv.wall_viscosity = ves
-            .wall_viscosity
-            .iter()
-            .map(|g| 3e-2 * g * rng.sym())
-            .collect();
-        dv.initial_area = (0..n).map(|i| 1e-4 * ves.a0[i] * rng.sym()).collect();
-        dv.initial_flux = (0..n).map(|_| 1e-3 * rng.sym()).collect();
-        for x in dv.inlet.iter_mut().chain(dv.outlet.iter_mut()) {
-            *x = 1e-2 * rng.sym();
-        }
-        for x in dv.windkessel.iter_mut() {
-            *x = 1e-3 * rng.sym();
-        }
-        let wk = p.network.condition(v, tg1d_core::forward::Side::Outlet);
-        if let Some(Condition::Windkessel(w)) = wk {
-            dv.windkessel = vec![
-                1e-3 * w.r1 * rng.sym(),
-                1e-3 * w.c * rng.sym(),
-                1e-3 * w.r2 * rng.sym(),
-            ];
-        }
-    }
-    d
 }
 
 #[test]
@@ -247,14 +212,9 @@ fn taylor_remainder_with_viscous_walls_falls_with_order_two() {
     let o = refs(&obs);
     let (m, g, _) = gradient_network(&p, &o, None).unwrap();
     let d = direction(&p, 5);
-    let dj = net_dot(&g, &d);
-    let mut rem = Vec::new();
-    for k in 0..5 {
-        let eps = 1.0 / (1 << k) as f64;
-        let jp = misfit_network(&net_perturbed(&p, &d, eps), &o).unwrap().j;
-        rem.push((jp - m.j - eps * dj).abs());
-    }
-    let rates: Vec<f64> = rem.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    let (rem, rates) = taylor_rates(m.j, net_dot(&g, &d), |eps| {
+        misfit_network(&net_perturbed(&p, &d, eps), &o).unwrap().j
+    });
     println!("Taylor remainders {rem:?}, rates {rates:.3?}");
     for r in &rates {
         assert!((r - 2.0).abs() < 0.1, "rates {rates:?}");
@@ -266,14 +226,9 @@ fn taylor_remainder_with_viscous_walls_falls_with_order_two() {
     let (m1, g1, _) = gradient(&p1, &o1, None).unwrap();
     let mut d1 = InputVector::zeros_for(&p1);
     d1.wall_viscosity = p1.vessel.wall_viscosity.iter().map(|g| 0.5 * g).collect();
-    let dj1 = g1.dot(&d1);
-    let rem1: Vec<f64> = (0..5)
-        .map(|k| {
-            let eps = 1.0 / (1 << k) as f64;
-            (misfit(&perturbed(&p1, &d1, eps), &o1).unwrap().j - m1.j - eps * dj1).abs()
-        })
-        .collect();
-    let rates1: Vec<f64> = rem1.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    let (rem1, rates1) = taylor_rates(m1.j, g1.dot(&d1), |eps| {
+        misfit(&perturbed(&p1, &d1, eps), &o1).unwrap().j
+    });
     println!("one vessel, coefficient: remainders {rem1:?}, rates {rates1:.3?}");
     for r in &rates1 {
         assert!((r - 2.0).abs() < 0.1, "rates {rates1:?}");
