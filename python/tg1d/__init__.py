@@ -52,6 +52,7 @@ from ._tg1d import (
     WallLawError,
     Windkessel,
     __version__,
+    cpu_level,
     identifiability,
     load_openbf,
     reference_truth,
@@ -105,6 +106,7 @@ __all__ = [
     "PARAM_NAMES",
     # memory
     "release_snapshot_buffer",
+    "cpu_level",
     # errors
     "Tg1dError",
     "InputError",

@@ -66,6 +66,7 @@ __all__ = [
     "Windkessel",
     "__version__",
     "_from_json",
+    "cpu_level",
     "estimate",
     "estimate_batch",
     "identifiability",
@@ -705,6 +706,7 @@ class Truth:
 
 def reference_truth(beta1: Optional[float] = None, refine: Optional[int] = None) -> Truth: ...
 def release_snapshot_buffer() -> None: ...
+def cpu_level() -> str: ...
 def load_openbf(path: Any, dt: Optional[float] = None, n_cycles: Optional[int] = None) -> Problem: ...
 def identifiability(
     problem: Problem,

@@ -1,6 +1,8 @@
 //! A hash of the bits of the gradient on several problems (docs/model.md §7; tubes of 5, 6, 7, 9 and
 //! 1024 nodes; a general-beta1 tube), to check that a change of the hot loops leaves the
-//! results bitwise unchanged: run before and after, compare the lines.
+//! results bitwise unchanged: run before and after, compare the lines. The bits are those of
+//! the CPU feature level that runs (named on stderr; docs/performance.md, "CPU feature
+//! levels"): `TG1D_CPU=baseline` gives the baseline level's.
 //! `cargo run --release -p tg1d-benches --bin gradhash`
 use tg1d_benches::{spec7, truth, tube, tube_obs};
 use tg1d_core::adjoint::{gradient, InputVector};
@@ -26,6 +28,7 @@ fn hash(g: &InputVector) -> u64 {
 }
 
 fn main() {
+    eprintln!("CPU feature level: {}", tg1d_core::cpu::level());
     let t = truth();
     let (p, o) = spec7(&t);
     println!("spec7 {:016x}", hash(&gradient(&p, &o, None).unwrap().1));

@@ -51,6 +51,7 @@
 
 pub mod adjoint;
 pub mod clinical;
+pub mod cpu;
 pub mod error;
 pub mod forward;
 pub mod history;

@@ -3,10 +3,12 @@
 //! The hot passes are written once, generic over [`Real`], and run on [`F64x4`] blocks of
 //! four nodes with an `f64` tail. `F64x4` is a plain `[f64; 4]` whose operations are written
 //! lane by lane: after inlining, the compiler turns each into one vector instruction (AVX2
-//! with the `x86-64-v3` target of `.cargo/config.toml`, two SSE2 instructions without it).
+//! in the x86-64-v3 copy of a pass, two SSE2 instructions in the baseline copy: see
+//! [`crate::cpu`] and docs/performance.md, "CPU feature levels").
 //! Every lane operation is the IEEE operation of the scalar code (no contraction to FMA, no
 //! reassociation), so a node gives bitwise the same result whether it falls in a block or in
-//! the tail: results do not depend on the node count modulo 4.
+//! the tail: results do not depend on the node count modulo 4. The one operation that depends
+//! on the level is the multiply-add ([`MulAdd`]), fused or not by the level's choice.
 //!
 //! [`AVec`] holds the arrays of these passes in 32-byte aligned storage, [`staggered_stride`]
 //! spreads their starts over the page offsets.
@@ -15,6 +17,7 @@
 //! the run-time alias checks that many pointers need (measured: the fused adjoint pass stayed
 //! scalar). Why not a crate (`wide`, `pulp`): the four operations needed here are 80 lines.
 
+use crate::cpu::Level;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// The arithmetic the generic passes use, for `f64` and for [`F64x4`].
@@ -41,10 +44,6 @@ pub(crate) trait Real:
     fn shift_in(self, c: f64) -> Self;
     /// the last lane
     fn last(self) -> f64;
-    /// lane-wise `self * a + b`: one fused multiply-add (rounded once) when the build targets
-    /// a processor with FMA (`x86-64-v3`, see `.cargo/config.toml`), a multiply and an add
-    /// otherwise (see [`fmadd`])
-    fn mul_add(self, a: Self, b: Self) -> Self;
     /// lane-wise natural logarithm
     fn ln(self) -> Self;
     /// lane-wise square root
@@ -53,19 +52,23 @@ pub(crate) trait Real:
     fn powf(self, b: f64) -> Self;
 }
 
-/// `a * b + c`: fused (one rounding) when the target has FMA instructions, a multiply and an
-/// add when it does not. Without FMA in the target, `f64::mul_add` is a call into a software
-/// routine, tens of times slower than the two instructions (measured: a build without
-/// `x86-64-v3` spent a fifth of the gradient in it). Results are deterministic for a build;
-/// builds for the two kinds of target differ in the last bits.
+/// The multiply-add of the passes at feature level `L` (see [`crate::cpu`]).
+pub(crate) trait MulAdd<L: Level>: Real {
+    /// lane-wise `self * a + b`: one fused multiply-add (rounded once) when the level has FMA
+    /// (x86-64-v3, aarch64), a multiply and an add otherwise (see [`fmadd`])
+    fn mul_add(self, a: Self, b: Self) -> Self;
+}
+
+/// `a * b + c` at level `L`: fused (one rounding) when the level has FMA instructions, a
+/// multiply and an add when it does not. Without FMA in the instructions a function may use,
+/// `f64::mul_add` is a call into a software routine, tens of times slower than the two
+/// instructions (measured: a build without FMA spent a fifth of the gradient in it). Results
+/// are deterministic for a level; the levels differ in the last bits.
 #[inline(always)]
-pub(crate) fn fmadd(a: f64, b: f64, c: f64) -> f64 {
-    #[cfg(target_feature = "fma")]
-    {
+pub(crate) fn fmadd<L: Level>(a: f64, b: f64, c: f64) -> f64 {
+    if L::FMA {
         a.mul_add(b, c)
-    }
-    #[cfg(not(target_feature = "fma"))]
-    {
+    } else {
         a * b + c
     }
 }
@@ -90,10 +93,6 @@ impl Real for f64 {
     #[inline(always)]
     fn last(self) -> f64 {
         self
-    }
-    #[inline(always)]
-    fn mul_add(self, a: f64, b: f64) -> f64 {
-        fmadd(self, a, b)
     }
     #[inline(always)]
     fn ln(self) -> f64 {
@@ -231,16 +230,6 @@ impl Real for F64x4 {
         self.0[3]
     }
     #[inline(always)]
-    fn mul_add(self, a: F64x4, b: F64x4) -> F64x4 {
-        let (x, y, z) = (self.0, a.0, b.0);
-        F64x4([
-            fmadd(x[0], y[0], z[0]),
-            fmadd(x[1], y[1], z[1]),
-            fmadd(x[2], y[2], z[2]),
-            fmadd(x[3], y[3], z[3]),
-        ])
-    }
-    #[inline(always)]
     fn ln(self) -> F64x4 {
         let a = self.0;
         F64x4([a[0].ln(), a[1].ln(), a[2].ln(), a[3].ln()])
@@ -254,6 +243,26 @@ impl Real for F64x4 {
     fn powf(self, b: f64) -> F64x4 {
         let a = self.0;
         F64x4([a[0].powf(b), a[1].powf(b), a[2].powf(b), a[3].powf(b)])
+    }
+}
+
+impl<L: Level> MulAdd<L> for f64 {
+    #[inline(always)]
+    fn mul_add(self, a: f64, b: f64) -> f64 {
+        fmadd::<L>(self, a, b)
+    }
+}
+
+impl<L: Level> MulAdd<L> for F64x4 {
+    #[inline(always)]
+    fn mul_add(self, a: F64x4, b: F64x4) -> F64x4 {
+        let (x, y, z) = (self.0, a.0, b.0);
+        F64x4([
+            fmadd::<L>(x[0], y[0], z[0]),
+            fmadd::<L>(x[1], y[1], z[1]),
+            fmadd::<L>(x[2], y[2], z[2]),
+            fmadd::<L>(x[3], y[3], z[3]),
+        ])
     }
 }
 
@@ -286,6 +295,7 @@ pub(crate) use blocks;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cpu::{Baseline, X86V3};
 
     #[test]
     fn lanes_are_the_scalar_operations() {
@@ -305,11 +315,25 @@ mod tests {
         assert_eq!(a.shift_in(7.0).0, [7.0, 1.5, -2.25, 3.0e-7]);
         assert_eq!(a.last(), 9.0);
         assert_eq!(2.0f64.shift_in(7.0), 7.0);
-        let fm = a.mul_add(b, p);
+        let fm = MulAdd::<X86V3>::mul_add(a, b, p);
+        let mm = MulAdd::<Baseline>::mul_add(a, b, p);
         for l in 0..4 {
-            assert_eq!(fm.0[l], fmadd(a.0[l], b.0[l], p.0[l]));
+            let (x, y, z) = (a.0[l], b.0[l], p.0[l]);
+            assert_eq!(fm.0[l].to_bits(), x.mul_add(y, z).to_bits());
+            assert_eq!(mm.0[l].to_bits(), (x * y + z).to_bits());
             assert_eq!(p.ln().0[l], p.0[l].ln());
         }
+        // a product whose rounding the fused form skips: the levels differ in the last bit
+        let (x, y) = (1.0 + f64::EPSILON, 1.0 - f64::EPSILON);
+        assert_eq!(fmadd::<X86V3>(x, y, -1.0), -f64::EPSILON * f64::EPSILON);
+        assert_eq!(
+            fmadd::<Baseline>(x, y, -1.0),
+            if Baseline::FMA {
+                -f64::EPSILON * f64::EPSILON
+            } else {
+                0.0
+            }
+        );
     }
 
     #[test]

@@ -46,6 +46,18 @@ fn _tg1d(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
+/// The CPU feature level the computations of this process run at: `"x86-64-v3"` (AVX2 and
+/// FMA) or `"baseline"` (any processor of the platform), the best the processor has unless the
+/// environment variable `TG1D_CPU` asked for `baseline` before the first computation. Results
+/// are bitwise reproducible for a level; the two levels differ in the last bits
+/// (docs/performance.md, "CPU feature levels"). Raises InputError when `TG1D_CPU` names no
+/// level (the computations then run at the detected level).
+#[pyfunction]
+fn cpu_level() -> PyResult<&'static str> {
+    tg1d_core::cpu::requested().map_err(errors::to_pyerr)?;
+    Ok(tg1d_core::cpu::level().name())
+}
+
 /// Register the classes, functions and constants.
 fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVessel>()?;
@@ -77,6 +89,7 @@ fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(pyo3::wrap_pyfunction!(network::load_openbf, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(identify::identifiability, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(release_snapshot_buffer, m)?)?;
+    m.add_function(pyo3::wrap_pyfunction!(cpu_level, m)?)?;
     m.add("PARAM_NAMES", PyTuple::new(m.py(), PARAM_NAMES)?)?;
     m.add("BETA_TRUE", reference::BETA_TRUE)?;
     m.add("BETA_START", reference::BETA_START)?;

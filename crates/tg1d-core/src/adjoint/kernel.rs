@@ -3,8 +3,9 @@
 //! the per-step work accumulates the adjoints of the constants `K, G, ca, cb, e1, 1/A0`, and
 //! [`constants_pullback`] maps them onto `A0, beta0, A0', beta0', beta1` once per sweep.
 
+use crate::cpu::Level;
 use crate::forward::NodeConsts;
-use crate::simd::{AVec, Real};
+use crate::simd::{AVec, MulAdd};
 
 /// Adjoints of one node's kernel outputs `(f2, b2, h21, h22, bu21, bu22)` (of four nodes
 /// with `T = F64x4`).
@@ -106,7 +107,7 @@ pub(crate) struct NodeConstBar<T = f64> {
 /// `with_beta1`: also the direct `beta1` part (needs a log).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn kernel_vjp<T: Real>(
+pub(crate) fn kernel_vjp<L: Level, T: MulAdd<L>>(
     c: &NodeConst<T>,
     a: T,
     q: T,
@@ -201,12 +202,13 @@ pub(crate) fn constants_pullback(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cpu::{Baseline, X86V3};
     use crate::forward::{GeneralPow, PowB1, SqrtPow};
     use crate::wall_law::{kernel_jac, NodeInput, Scalars};
 
     /// The fast VJP must be the transpose of the (independently derived, central-difference
     /// tested) Jacobian `wall_law::kernel_jac`: `<J dx, kb> = <dx, J^T kb>` over all 9 inputs.
-    fn check<P: PowB1>(beta1: f64) {
+    fn check<L: Level, P: PowB1>(beta1: f64) {
         let x = NodeInput {
             a: 0.83,
             q: 7.3,
@@ -242,7 +244,7 @@ mod tests {
             e1: c.e1[0],
         };
         let (abar, qbar, o) =
-            kernel_vjp(&nc, x.a, x.q, 1.0 / x.a, p, s.alpha, s.kr, beta1, &kb, true);
+            kernel_vjp::<L, f64>(&nc, x.a, x.q, 1.0 / x.a, p, s.alpha, s.kr, beta1, &kb, true);
         out.k[0] = o.k;
         out.g[0] = o.g;
         out.ca[0] = o.ca;
@@ -285,12 +287,16 @@ mod tests {
 
     #[test]
     fn fast_vjp_is_the_transpose_of_the_kernel_jacobian_sqrt_path() {
-        check::<SqrtPow>(0.5);
+        // at both CPU feature levels (docs/performance.md, "CPU feature levels")
+        check::<Baseline, SqrtPow>(0.5);
+        check::<X86V3, SqrtPow>(0.5);
     }
 
     #[test]
     fn fast_vjp_is_the_transpose_of_the_kernel_jacobian_pow_path() {
-        check::<GeneralPow>(0.55);
-        check::<GeneralPow>(1.0);
+        for b1 in [0.55, 1.0] {
+            check::<Baseline, GeneralPow>(b1);
+            check::<X86V3, GeneralPow>(b1);
+        }
     }
 }

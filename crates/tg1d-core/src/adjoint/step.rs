@@ -1,6 +1,7 @@
 //! The reverse (vector–Jacobian product) of one step, map by map.
 
 use super::kernel::{kernel_vjp, ConstBar, KernelBar, NodeConst};
+use crate::cpu::{dispatch, Level};
 use crate::error::Result;
 use crate::forward::junction::{self, EndEq};
 use crate::forward::net::{end_eq, side_ix, NetSetup};
@@ -8,7 +9,7 @@ use crate::forward::{
     boundary_system, compat, kernel_pass_range, solve2x2_transpose, windkessel_row_jac, BcKind,
     Compat, KernelOut, Setup, Side,
 };
-use crate::simd::{blocks, staggered_stride, AVec, Real};
+use crate::simd::{blocks, staggered_stride, AVec, MulAdd, Real};
 use crate::wall_law::{self, characteristics_vjp, NIN};
 use nalgebra::Vector2;
 
@@ -605,11 +606,7 @@ fn assembly_and_kernel_vjp(
         } else {
             e1
         };
-        if acc.with_beta1 {
-            node_pass::<true>(s, w, a, q, abar, qbar, acc, e0, i1);
-        } else {
-            node_pass::<false>(s, w, a, q, abar, qbar, acc, e0, i1);
-        }
+        node_pass(s, w, a, q, abar, qbar, acc, e0, i1);
         // the last element of this chunk is the left element of the next chunk's first node
         w.eb.copy_all(PAD - 1 + e1 - e0, PAD - 1);
         e0 = e1;
@@ -634,8 +631,20 @@ struct ElemIn<'a> {
 /// Pass 1: the adjoint of the element-by-element assembly of `forward::assemble_rhs`, from
 /// the solved adjoints `(ga, gq)` of the right-hand side.
 /// Elements `e0..e1` (their bars at `e - e0 + PAD`).
-#[inline(never)]
+/// At the CPU feature level of the process ([`crate::cpu`]; each level's copy not inlined).
 fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize) {
+    element_bars_at_level(s, w, q, e0, e1)
+}
+
+dispatch! {
+    /// [`element_bars`] at the level of the process.
+    fn element_bars_at_level(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize)
+        => element_bars_at
+}
+
+/// [`element_bars`] at level `L`.
+#[inline(always)]
+fn element_bars_at<L: Level>(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize) {
     let m = e1 - e0;
     let (el, nd) = (e0..e1, e0..e1 + 1);
     let x = ElemIn {
@@ -652,7 +661,7 @@ fn element_bars(s: &Setup, w: &mut AdjWorkspace, q: &[f64], e0: usize, e1: usize
     // stores in bounds)
     let out = &mut w.eb.buf[..12 * STRIDE];
     blocks!(m.min(CHUNK), |e, T| {
-        let b = element_bar::<T>(e, &x);
+        let b = element_bar::<L, T>(e, &x);
         for j in 0..12 {
             b[j].store(out, j * STRIDE + PAD + e);
         }
@@ -696,9 +705,61 @@ struct NodeOut<'a> {
 /// then the kernel VJP.
 /// Nodes `i0..i1` of the chunk whose first element is `i0` (bars of element `i0 + j` at
 /// `j + PAD`, of element `i0 - 1` at `PAD - 1`).
+/// With the direct `beta1` part when `acc.with_beta1`. At the CPU feature level of the process
+/// ([`crate::cpu`]; each level's copy not inlined).
 #[allow(clippy::too_many_arguments)]
-#[inline(never)]
-fn node_pass<const B1: bool>(
+fn node_pass(
+    s: &Setup,
+    w: &AdjWorkspace,
+    a: &[f64],
+    q: &[f64],
+    abar: &mut [f64],
+    qbar: &mut [f64],
+    acc: &mut GradAcc,
+    i0: usize,
+    i1: usize,
+) {
+    if acc.with_beta1 {
+        node_pass_b1(s, w, a, q, abar, qbar, acc, i0, i1);
+    } else {
+        node_pass_plain(s, w, a, q, abar, qbar, acc, i0, i1);
+    }
+}
+
+dispatch! {
+    /// [`node_pass`] with the direct `beta1` part, at the level of the process.
+    fn node_pass_b1(
+        s: &Setup,
+        w: &AdjWorkspace,
+        a: &[f64],
+        q: &[f64],
+        abar: &mut [f64],
+        qbar: &mut [f64],
+        acc: &mut GradAcc,
+        i0: usize,
+        i1: usize,
+    ) => node_pass_at[true]
+}
+
+dispatch! {
+    /// [`node_pass`] without the direct `beta1` part, at the level of the process.
+    fn node_pass_plain(
+        s: &Setup,
+        w: &AdjWorkspace,
+        a: &[f64],
+        q: &[f64],
+        abar: &mut [f64],
+        qbar: &mut [f64],
+        acc: &mut GradAcc,
+        i0: usize,
+        i1: usize,
+    ) => node_pass_at[false]
+}
+
+/// [`node_pass`] at level `L`, with the direct `beta1` part when `B1`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn node_pass_at<L: Level, const B1: bool>(
     s: &Setup,
     w: &AdjWorkspace,
     a: &[f64],
@@ -760,7 +821,7 @@ fn node_pass<const B1: bool>(
             bu22: two(11, 11),
         };
         let (da, dq) = (two(4, 0), two(5, 1));
-        node_vjp::<T, B1>(i, &kb, da, dq, &x, &mut o);
+        node_vjp::<L, T, B1>(i, &kb, da, dq, &x, &mut o);
     });
 }
 
@@ -775,7 +836,7 @@ fn node_pass<const B1: bool>(
 /// `w1 = dt^2/2 v2`, `w2 = dt^2/2 (he21 v1 + he22 v2)`, `x2 = dt^2/4 (be21 dq + be22 df2)`,
 /// `z_n = q_n + zfac b2_n`, `zfac = -dt + dt^2/2 be22`, `v1 = dq/h`, `v2 = (b2_a + b2_b)/2 + df2/h`.
 #[inline(always)]
-fn element_bar<T: Real>(e: usize, x: &ElemIn) -> [T; 12] {
+fn element_bar<L: Level, T: MulAdd<L>>(e: usize, x: &ElemIn) -> [T; 12] {
     let dt = x.dt;
     let sp = T::splat;
     let ld = T::load;
@@ -832,7 +893,7 @@ fn element_bar<T: Real>(e: usize, x: &ElemIn) -> [T; 12] {
 /// The kernel VJP of nodes `i..i+LANES` with kernel bars `kb` and direct bars `(da, dq)`,
 /// accumulated into the state adjoints and the per-node adjoints of the constants.
 #[inline(always)]
-fn node_vjp<T: Real, const B1: bool>(
+fn node_vjp<L: Level, T: MulAdd<L>, const B1: bool>(
     i: usize,
     kb: &KernelBar<T>,
     da: T,
@@ -850,7 +911,7 @@ fn node_vjp<T: Real, const B1: bool>(
         cb: ld(x.cb, i),
         e1: ld(x.e1, i),
     };
-    let (ab, qb, c) = kernel_vjp(
+    let (ab, qb, c) = kernel_vjp::<L, T>(
         &nc,
         ld(x.a, i),
         ld(x.q, i),

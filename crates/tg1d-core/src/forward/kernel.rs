@@ -2,6 +2,7 @@
 //! per-node constants, four nodes at a time, with the checks of every step.
 
 use super::{GeneralPow, KernelConsts, PowB1, Setup, SqrtPow, Workspace};
+use crate::cpu::{dispatch, Level};
 use crate::error::Result;
 use crate::simd::{blocks, Real};
 
@@ -24,10 +25,22 @@ pub(crate) fn kernel_pass(
     Ok(())
 }
 
-/// The kernel pass of the `n` nodes of `(a, q)` with constants `kc` into `ws`; whether every
-/// node passed the checks (the caller diagnoses a failure).
-#[inline]
-pub(crate) fn kernel_pass_checked(
+dispatch! {
+    /// The kernel pass of the `n` nodes of `(a, q)` with constants `kc` into `ws`; whether
+    /// every node passed the checks (the caller diagnoses a failure). At the CPU feature level
+    /// of the process ([`crate::cpu`]).
+    pub(crate) fn kernel_pass_checked(
+        kc: &KernelConsts,
+        ws: &mut Workspace,
+        a: &[f64],
+        q: &[f64],
+        n: usize,
+    ) -> bool => kernel_pass_checked_at
+}
+
+/// [`kernel_pass_checked`] at level `L`.
+#[inline(always)]
+fn kernel_pass_checked_at<L: Level>(
     kc: &KernelConsts,
     ws: &mut Workspace,
     a: &[f64],
@@ -52,12 +65,24 @@ pub(crate) fn kernel_pass_checked(
     }
 }
 
-/// [`kernel_pass`] on nodes `i0..i1` only, node `i0 + j`'s values at index j of `out`
-/// (bitwise the values of the whole pass), also keeping `1/A` and `r^beta1` (`out.keep` must
-/// be given), for the adjoint (its chunks); no checks: it runs on states the forward sweep
-/// checked (recomputed ones are bitwise the same).
-#[inline]
-pub(crate) fn kernel_pass_range(
+dispatch! {
+    /// [`kernel_pass`] on nodes `i0..i1` only, node `i0 + j`'s values at index j of `out`
+    /// (bitwise the values of the whole pass), also keeping `1/A` and `r^beta1` (`out.keep`
+    /// must be given), for the adjoint (its chunks); no checks: it runs on states the forward
+    /// sweep checked (recomputed ones are bitwise the same). At the level of the process.
+    pub(crate) fn kernel_pass_range(
+        s: &Setup,
+        out: KernelOut<'_>,
+        a: &[f64],
+        q: &[f64],
+        i0: usize,
+        i1: usize,
+    ) => kernel_pass_range_at
+}
+
+/// [`kernel_pass_range`] at level `L`.
+#[inline(always)]
+fn kernel_pass_range_at<L: Level>(
     s: &Setup,
     out: KernelOut<'_>,
     a: &[f64],

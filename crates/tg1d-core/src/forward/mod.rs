@@ -689,9 +689,22 @@ pub(crate) fn assemble_rhs(s: &Setup, ws: &mut Workspace, a: &[f64], q: &[f64]) 
     assemble_rhs_with(&s.elem_geom(), ws, a, q, s.n);
 }
 
-/// [`assemble_rhs`] of `n` nodes with element geometry `g` (`n - 1` elements).
-#[inline]
-pub(crate) fn assemble_rhs_with(g: &ElemGeom, ws: &mut Workspace, a: &[f64], q: &[f64], n: usize) {
+crate::cpu::dispatch! {
+    /// [`assemble_rhs`] of `n` nodes with element geometry `g` (`n - 1` elements), at the CPU
+    /// feature level of the process ([`crate::cpu`]).
+    pub(crate) fn assemble_rhs_with(g: &ElemGeom, ws: &mut Workspace, a: &[f64], q: &[f64], n: usize)
+        => assemble_rhs_at
+}
+
+/// [`assemble_rhs_with`] at level `L`.
+#[inline(always)]
+fn assemble_rhs_at<L: crate::cpu::Level>(
+    g: &ElemGeom,
+    ws: &mut Workspace,
+    a: &[f64],
+    q: &[f64],
+    n: usize,
+) {
     let m = n - 1;
     // every array sliced to the node count once: no bounds checks in the loop
     let (a, q) = (&a[..n], &q[..n]);

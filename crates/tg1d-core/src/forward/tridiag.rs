@@ -16,7 +16,8 @@
 //! the unrolled solve is as accurate as the plain one (tested below against it and against the
 //! residual).
 
-use crate::simd::{blocks, fmadd, F64x4, Real};
+use crate::cpu::{dispatch, Level};
+use crate::simd::{blocks, fmadd, F64x4, MulAdd, Real};
 
 /// Factored `M_II` for interior nodes `1..N-1`.
 #[derive(Clone, Debug)]
@@ -104,7 +105,7 @@ impl MassFactor {
 
     /// The four-term sum of the forward sweep at unknown j (j >= 3) from `r`.
     #[inline(always)]
-    fn fwd_sum<T: Real>(w: &[&[f64]; 4], r: &[f64], j: usize) -> T {
+    fn fwd_sum<L: Level, T: MulAdd<L>>(w: &[&[f64]; 4], r: &[f64], j: usize) -> T {
         let ld = T::load;
         ld(w[3], j).mul_add(
             ld(r, j - 3),
@@ -117,20 +118,20 @@ impl MassFactor {
 
     /// The same sum for j < 3 (the terms that reach below unknown 0 dropped).
     #[inline(always)]
-    fn fwd_sum_head(&self, r: &[f64], j: usize) -> f64 {
+    fn fwd_sum_head<L: Level>(&self, r: &[f64], j: usize) -> f64 {
         let mut s = self.w0[j] * r[j];
         if j >= 1 {
-            s = fmadd(self.w1[j], r[j - 1], s);
+            s = fmadd::<L>(self.w1[j], r[j - 1], s);
         }
         if j >= 2 {
-            s = fmadd(self.w2[j], r[j - 2], s);
+            s = fmadd::<L>(self.w2[j], r[j - 2], s);
         }
         s
     }
 
     /// The four-term sum of the back substitution at unknown j (j + 3 < m) from `y`.
     #[inline(always)]
-    fn bwd_sum<T: Real>(v: &[&[f64]; 3], y: &[f64], j: usize) -> T {
+    fn bwd_sum<L: Level, T: MulAdd<L>>(v: &[&[f64]; 3], y: &[f64], j: usize) -> T {
         let ld = T::load;
         ld(v[2], j).mul_add(
             ld(y, j + 3),
@@ -150,54 +151,64 @@ impl MassFactor {
 
     /// The same sum for the top three unknowns.
     #[inline(always)]
-    fn bwd_sum_top(&self, y: &[f64], j: usize) -> f64 {
+    fn bwd_sum_top<L: Level>(&self, y: &[f64], j: usize) -> f64 {
         let m = self.len();
         let mut s = y[j];
         if j + 1 < m {
-            s = fmadd(self.v1[j], y[j + 1], s);
+            s = fmadd::<L>(self.v1[j], y[j + 1], s);
         }
         if j + 2 < m {
-            s = fmadd(self.v2[j], y[j + 2], s);
+            s = fmadd::<L>(self.v2[j], y[j + 2], s);
         }
         s
     }
 
-    /// Solve `M_II x = r` for two right-hand sides: `x1`, `x2` receive the solutions of `r1`, `r2`.
+    /// Solve `M_II x = r` for two right-hand sides: `x1`, `x2` receive the solutions of `r1`, `r2`
+    /// (at the CPU feature level of the process, see [`crate::cpu`]).
     #[inline]
     pub fn solve2_into(&self, r1: &[f64], r2: &[f64], x1: &mut [f64], x2: &mut [f64]) {
+        solve2_into_at_level(self, r1, r2, x1, x2)
+    }
+
+    /// [`MassFactor::solve2_into`] at level `L`.
+    #[inline(always)]
+    fn solve2_into_at<L: Level>(&self, r1: &[f64], r2: &[f64], x1: &mut [f64], x2: &mut [f64]) {
         let m = self.len();
         let (r1, r2, x1, x2) = (&r1[..m], &r2[..m], &mut x1[..m], &mut x2[..m]);
         let (w, v) = self.coeffs();
         // forward sweep: the sums, then the chain four unknowns apart
         for j in 0..m.min(3) {
-            x1[j] = self.fwd_sum_head(r1, j);
-            x2[j] = self.fwd_sum_head(r2, j);
+            x1[j] = self.fwd_sum_head::<L>(r1, j);
+            x2[j] = self.fwd_sum_head::<L>(r2, j);
         }
         if m > 3 {
             blocks!(m - 3, |i, T| {
-                Self::fwd_sum::<T>(&w, r1, i + 3).store(x1, i + 3);
-                Self::fwd_sum::<T>(&w, r2, i + 3).store(x2, i + 3);
+                Self::fwd_sum::<L, T>(&w, r1, i + 3).store(x1, i + 3);
+                Self::fwd_sum::<L, T>(&w, r2, i + 3).store(x2, i + 3);
             });
         }
-        self.chain_up(x1, x2);
+        self.chain_up::<L>(x1, x2);
         // back substitution: the sums (in increasing order, in place: t_j reads y_{j+1..j+3},
         // not yet overwritten), then the chain downwards
         let top = m.saturating_sub(3);
         blocks!(top, |i, T| {
-            let (s1, s2) = (Self::bwd_sum::<T>(&v, x1, i), Self::bwd_sum::<T>(&v, x2, i));
+            let (s1, s2) = (
+                Self::bwd_sum::<L, T>(&v, x1, i),
+                Self::bwd_sum::<L, T>(&v, x2, i),
+            );
             s1.store(x1, i);
             s2.store(x2, i);
         });
         for j in top..m {
-            x1[j] = self.bwd_sum_top(x1, j);
-            x2[j] = self.bwd_sum_top(x2, j);
+            x1[j] = self.bwd_sum_top::<L>(x1, j);
+            x2[j] = self.bwd_sum_top::<L>(x2, j);
         }
-        self.chain_down(x1, x2);
+        self.chain_down::<L>(x1, x2);
     }
 
     /// `y_j = s_j + c4_j y_{j-4}` in place, four unknowns per register.
     #[inline(always)]
-    fn chain_up(&self, x1: &mut [f64], x2: &mut [f64]) {
+    fn chain_up<L: Level>(&self, x1: &mut [f64], x2: &mut [f64]) {
         let m = self.len();
         let full = m - m % 4;
         let c4 = &self.c4[..m];
@@ -205,22 +216,22 @@ impl MassFactor {
         let mut j = 0;
         while j < full {
             let c = F64x4::load(c4, j);
-            p1 = c.mul_add(p1, F64x4::load(x1, j));
-            p2 = c.mul_add(p2, F64x4::load(x2, j));
+            p1 = MulAdd::<L>::mul_add(c, p1, F64x4::load(x1, j));
+            p2 = MulAdd::<L>::mul_add(c, p2, F64x4::load(x2, j));
             p1.store(x1, j);
             p2.store(x2, j);
             j += 4;
         }
         // (below unknown 4, c4 = 0: nothing to add)
         for j in full.max(4)..m {
-            x1[j] = fmadd(c4[j], x1[j - 4], x1[j]);
-            x2[j] = fmadd(c4[j], x2[j - 4], x2[j]);
+            x1[j] = fmadd::<L>(c4[j], x1[j - 4], x1[j]);
+            x2[j] = fmadd::<L>(c4[j], x2[j - 4], x2[j]);
         }
     }
 
     /// `x_j = t_j + e4_j x_{j+4}` in place, from the top, four unknowns per register.
     #[inline(always)]
-    fn chain_down(&self, x1: &mut [f64], x2: &mut [f64]) {
+    fn chain_down<L: Level>(&self, x1: &mut [f64], x2: &mut [f64]) {
         let m = self.len();
         let e4 = &self.e4[..m];
         let (mut p1, mut p2) = (F64x4::splat(0.0), F64x4::splat(0.0));
@@ -228,44 +239,61 @@ impl MassFactor {
         while j >= 4 {
             j -= 4;
             let c = F64x4::load(e4, j);
-            p1 = c.mul_add(p1, F64x4::load(x1, j));
-            p2 = c.mul_add(p2, F64x4::load(x2, j));
+            p1 = MulAdd::<L>::mul_add(c, p1, F64x4::load(x1, j));
+            p2 = MulAdd::<L>::mul_add(c, p2, F64x4::load(x2, j));
             p1.store(x1, j);
             p2.store(x2, j);
         }
         // (within 4 of the top, e4 = 0: nothing to add)
         for j in (0..j.min(m.saturating_sub(4))).rev() {
-            x1[j] = fmadd(e4[j], x1[j + 4], x1[j]);
-            x2[j] = fmadd(e4[j], x2[j + 4], x2[j]);
+            x1[j] = fmadd::<L>(e4[j], x1[j + 4], x1[j]);
+            x2[j] = fmadd::<L>(e4[j], x2[j + 4], x2[j]);
         }
     }
 
     /// [`MassFactor::solve2_into`] in place (bitwise the same result).
     pub fn solve2(&self, r1: &mut [f64], r2: &mut [f64]) {
+        solve2_at_level(self, r1, r2)
+    }
+
+    /// [`MassFactor::solve2`] at level `L`.
+    #[inline(always)]
+    fn solve2_at<L: Level>(&self, r1: &mut [f64], r2: &mut [f64]) {
         let m = self.len();
         let (r1, r2) = (&mut r1[..m], &mut r2[..m]);
         let (w, v) = self.coeffs();
         // the forward sums from the top down, so that each reads unchanged r values
         for j in (3..m).rev() {
-            r1[j] = Self::fwd_sum::<f64>(&w, r1, j);
-            r2[j] = Self::fwd_sum::<f64>(&w, r2, j);
+            r1[j] = Self::fwd_sum::<L, f64>(&w, r1, j);
+            r2[j] = Self::fwd_sum::<L, f64>(&w, r2, j);
         }
         for j in (0..m.min(3)).rev() {
-            r1[j] = self.fwd_sum_head(r1, j);
-            r2[j] = self.fwd_sum_head(r2, j);
+            r1[j] = self.fwd_sum_head::<L>(r1, j);
+            r2[j] = self.fwd_sum_head::<L>(r2, j);
         }
-        self.chain_up(r1, r2);
+        self.chain_up::<L>(r1, r2);
         let top = m.saturating_sub(3);
         for j in 0..top {
-            r1[j] = Self::bwd_sum::<f64>(&v, r1, j);
-            r2[j] = Self::bwd_sum::<f64>(&v, r2, j);
+            r1[j] = Self::bwd_sum::<L, f64>(&v, r1, j);
+            r2[j] = Self::bwd_sum::<L, f64>(&v, r2, j);
         }
         for j in top..m {
-            r1[j] = self.bwd_sum_top(r1, j);
-            r2[j] = self.bwd_sum_top(r2, j);
+            r1[j] = self.bwd_sum_top::<L>(r1, j);
+            r2[j] = self.bwd_sum_top::<L>(r2, j);
         }
-        self.chain_down(r1, r2);
+        self.chain_down::<L>(r1, r2);
     }
+}
+
+dispatch! {
+    /// [`MassFactor::solve2_into`] at the level of the process.
+    fn solve2_into_at_level(f: &MassFactor, r1: &[f64], r2: &[f64], x1: &mut [f64], x2: &mut [f64])
+        => MassFactor::solve2_into_at
+}
+
+dispatch! {
+    /// [`MassFactor::solve2`] at the level of the process.
+    fn solve2_at_level(f: &MassFactor, r1: &mut [f64], r2: &mut [f64]) => MassFactor::solve2_at
 }
 
 #[cfg(test)]
