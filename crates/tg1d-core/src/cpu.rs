@@ -37,8 +37,10 @@ impl Level for Baseline {
     const FMA: bool = cfg!(target_arch = "aarch64");
 }
 
-/// x86-64-v3: AVX2 and FMA (Haswell, 2013, and later; AMD since Excavator / Zen).
+/// x86-64-v3: AVX2 and FMA (Haswell, 2013, and later; AMD since Excavator / Zen). (Used by
+/// the passes on x86-64 only; elsewhere by the tests, which run its arithmetic anywhere.)
 #[derive(Clone, Copy, Debug)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) struct X86V3;
 
 impl Level for X86V3 {
@@ -159,6 +161,7 @@ fn init() -> CpuLevel {
 /// Whether the x86-64-v3 copies run: true only when the processor has AVX2 and FMA (what
 /// makes calling them sound).
 #[inline(always)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) fn runs_x86_v3() -> bool {
     level() == CpuLevel::X86V3
 }

@@ -299,6 +299,7 @@ dispatch! {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cpu::{Baseline, X86V3};
 
     /// `M_II x` for element sizes h.
     fn apply(h: &[f64], x: &[f64]) -> Vec<f64> {
@@ -383,6 +384,22 @@ mod tests {
                 f.solve2(&mut i1, &mut i2);
                 assert_eq!(i1, x1, "m {m}");
                 assert_eq!(i2, x2, "m {m}");
+                // each CPU feature level (docs/performance.md, "CPU feature levels"), whatever
+                // the process runs: as accurate, and in place bitwise the same
+                let (mut b1, mut b2) = (vec![0.0; m], vec![0.0; m]);
+                f.solve2_into_at::<Baseline>(&r, &r2, &mut b1, &mut b2);
+                let (mut v1, mut v2) = (vec![0.0; m], vec![0.0; m]);
+                f.solve2_into_at::<X86V3>(&r, &r2, &mut v1, &mut v2);
+                for j in 0..m {
+                    assert!((b1[j] - reference[j]).abs() <= 1e-14 * scale, "m {m} j {j}");
+                    assert!((v1[j] - reference[j]).abs() <= 1e-14 * scale, "m {m} j {j}");
+                }
+                let (mut i1, mut i2) = (r.clone(), r2.clone());
+                f.solve2_at::<Baseline>(&mut i1, &mut i2);
+                assert!(i1 == b1 && i2 == b2, "m {m}");
+                let (mut i1, mut i2) = (r.clone(), r2.clone());
+                f.solve2_at::<X86V3>(&mut i1, &mut i2);
+                assert!(i1 == v1 && i2 == v2, "m {m}");
             }
         }
     }
