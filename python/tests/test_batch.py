@@ -58,3 +58,28 @@ def test_batch_errors_keep_their_attributes(truth):
     assert isinstance(e.value.node, int) and isinstance(e.value.step, int) and e.value.dt_max > 0
     out = tg1d.estimate_batch([items[0], bad], global_search="off", return_errors=True)
     assert isinstance(out[1], tg1d.CflError) and out[1].step == e.value.step
+
+
+def test_batch_progress_prints_a_line_per_finished_item(truth, capsys):
+    items = _items(truth, 2)
+    bad = (items[1][0], items[1][1], {"beta": (1e4, 1e10)}, {"beta": 1e9})
+    out = tg1d.estimate_batch([items[0], bad, items[1]], threads=2, max_iter=3,
+                              global_search="off", return_errors=True, progress=True)
+    err = capsys.readouterr().err
+    lines = [l for l in err.splitlines() if l.startswith("tg1d: estimate_batch: item ")]
+    assert len(lines) == 3, err
+    by_item = {int(l.split()[3]): l for l in lines}
+    assert sorted(by_item) == [0, 1, 2]
+    # every line names its item, how many have finished, its J and iterations, its time
+    assert sorted(l.split("(")[1].split(")")[0] for l in lines) == ["1/3", "2/3", "3/3"]
+    for k in (0, 2):
+        r = out[k]
+        j_text = by_item[k].split("J = ")[1].split(",")[0]
+        assert abs(float(j_text) / r.fun - 1) < 1e-6 and f", {r.nit} iterations, " in by_item[k]
+        assert by_item[k].endswith(" s")
+    assert "failed: CFL" in by_item[1] and isinstance(out[1], tg1d.CflError)
+    # without progress: nothing
+    tg1d.estimate_batch(items[:1], max_iter=1, global_search="off")
+    assert "estimate_batch" not in capsys.readouterr().err
+    with pytest.raises(tg1d.InputTypeError, match="`progress`"):
+        tg1d.estimate_batch(items[:1], progress="yes")

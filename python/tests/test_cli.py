@@ -66,6 +66,12 @@ def test_run_shipped_example(tmp_path):
         assert (out / f).exists(), f
     res = tg1d.load_result(out / "result")
     assert res.problem.vessel.beta == pytest.approx(beta)
+    # the progress on stderr: the end of the global scan ("auto": one parameter), then the
+    # iterations
+    scan = [l for l in r.stderr.splitlines() if l.startswith("tg1d: estimate: global scan: ")]
+    # ("auto" on one component: 16 points, tests/test_estimate.py)
+    assert len(scan) == 1 and "global scan: 16 points (0 failed) in " in scan[0], r.stderr
+    assert r.stderr.index(scan[0]) < r.stderr.index("  iteration 1:")
 
 
 def test_run_example_in_place(tmp_path, capsys):

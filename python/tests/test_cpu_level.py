@@ -12,13 +12,13 @@ import pytest
 
 import tg1d
 
-# the SPEC section 7 problem's J and gradient of beta0, printed as JSON (repr: every bit)
+# the SPEC section 7 problem's J and gradient of area0, printed as JSON (hex floats: every bit)
 CHILD = """
 import json, sys, tg1d
 truth = tg1d.reference_truth()
 p = truth.estimation_problem(2.5e5)
-j, g = p.gradient(truth.observations(3, 100), wrt="beta0")
-print(json.dumps({"level": tg1d.cpu_level(), "j": repr(j), "g": [repr(x) for x in g["beta0"]]}))
+j, g = p.gradient(truth.observations(3, 100), wrt="area0")
+print(json.dumps({"level": tg1d.cpu_level(), "j": float(j).hex(), "g": [float(x).hex() for x in g["area0"]]}))
 """
 
 
@@ -29,7 +29,7 @@ def run_child(value):
                          env=env, timeout=300)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout.strip().splitlines()[-1])
-    return d["level"], float(d["j"]), np.array([float(x) for x in d["g"]])
+    return d["level"], float.fromhex(d["j"]), np.array([float.fromhex(x) for x in d["g"]])
 
 
 def test_cpu_level_names_a_level():

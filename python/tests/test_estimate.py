@@ -231,3 +231,26 @@ def test_progress_prints_one_line_per_iteration_and_keeps_the_callback(truth, ob
     assert quiet.x[0] == res.x[0]
     with pytest.raises(TypeError, match="progress"):
         tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, progress="yes")
+
+
+def test_progress_reports_the_end_of_the_global_scan(truth, obs33, capsys):
+    p = truth.estimation_problem(2.5e5)
+    res = tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, global_search=8, max_iter=2,
+                        progress=True)
+    err = capsys.readouterr().err.splitlines()
+    scan = [l for l in err if l.startswith("tg1d: estimate: global scan:")]
+    assert res.n_scan == 8 and len(scan) == 1, err
+    assert scan[0].startswith("tg1d: estimate: global scan: 8 points (0 failed) in ")
+    assert "best J = " in scan[0] and "start J = " in scan[0]
+    # the scan's line comes before the iterations' lines
+    first_iteration = next(i for i, l in enumerate(err) if l.startswith("estimate: iteration"))
+    assert err.index(scan[0]) < first_iteration
+    # the scan's line alone, and none without a scan or without progress
+    tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, global_search=8, max_iter=1, scan_progress=True)
+    err = capsys.readouterr().err
+    assert "global scan: 8 points" in err and "estimate: iteration" not in err
+    tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, global_search="off", max_iter=1, progress=True)
+    tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, global_search=8, max_iter=1)
+    assert "global scan" not in capsys.readouterr().err
+    with pytest.raises(TypeError, match="scan_progress"):
+        tg1d.estimate(p, obs33, params={"beta": (1e4, 2e6)}, scan_progress="yes")

@@ -273,6 +273,7 @@ def estimate(
     regularization: Any = DEFAULT,
     memory_budget: Optional[int] = DEFAULT,
     progress: bool = False,
+    scan_progress: Optional[bool] = None,
     **unknown: Any,
 ) -> EstimateResult:
     """Estimate parameters of ``problem`` from ``obs`` by a bounded (projected) L-BFGS on the
@@ -331,7 +332,10 @@ def estimate(
         checkpointing inside 2 GiB otherwise
     progress : bool, default False
         print one line per iteration on ``sys.stderr`` (iteration, objective, projected-gradient
-        norm, forward runs so far); the callback, if any, is still called
+        norm, forward runs so far), and one when the global scan ends (its points, how many
+        failed, its time, the best and the start J); the callback, if any, is still called
+    scan_progress : bool, default ``progress``
+        the line of the global scan alone (e.g. with a callback of one's own for the iterations)
 
     Returns
     -------
@@ -359,7 +363,13 @@ def estimate(
 
     options = _given(gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls, global_search=global_search,
                      regularization=regularization, memory_budget=memory_budget)
-    raw = _tg1d.estimate(problem, obs, _plain(params), x0=_plain(x0), max_iter=max_iter, callback=cb, **options)
+    if scan_progress is None:
+        scan_progress = bool(progress)
+    elif not isinstance(scan_progress, (bool, np.bool_)):
+        raise _tg1d.InputTypeError(
+            f"invalid input `scan_progress`: must be True, False or None; got a {type(scan_progress).__name__}")
+    raw = _tg1d.estimate(problem, obs, _plain(params), x0=_plain(x0), max_iter=max_iter, callback=cb,
+                         scan_progress=bool(scan_progress), **options)
     return EstimateResult(raw)
 
 
@@ -397,6 +407,7 @@ def estimate_batch(
     threads: Optional[int] = None,
     return_errors: bool = False,
     *,
+    progress: bool = False,
     max_iter: Optional[int] = DEFAULT,
     gtol: Optional[float] = DEFAULT,
     ftol: Optional[float] = DEFAULT,
@@ -417,6 +428,8 @@ def estimate_batch(
     whatever ``threads``. A failure raises its own class (e.g. :class:`CflError` with its
     ``vessel``, ``step``, ``node``), its message prefixed by ``items[k]``; with
     ``return_errors=True`` an item that fails gives its exception object in the list instead.
+    ``progress=True`` prints a line on stderr as each item finishes (in the order they finish):
+    its index, J and iterations (or its error), and its time.
     The options are those of :func:`estimate`, parsed by the same rules (``memory_budget`` not
     given: each item's problem's).
 
@@ -435,5 +448,9 @@ def estimate_batch(
         packed.append((p, o, _plain(params), _plain(x0)))
     options = _given(max_iter=max_iter, gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls,
                      global_search=global_search, regularization=regularization, memory_budget=memory_budget)
-    raw = _tg1d.estimate_batch(packed, threads=threads, return_errors=return_errors, **options)
+    if not isinstance(progress, (bool, np.bool_)):
+        raise _tg1d.InputTypeError(
+            f"invalid input `progress`: must be True or False; got a {type(progress).__name__}")
+    raw = _tg1d.estimate_batch(packed, threads=threads, return_errors=return_errors,
+                               progress=bool(progress), **options)
     return [r if isinstance(r, BaseException) else EstimateResult(r) for r in raw]

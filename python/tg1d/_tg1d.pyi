@@ -658,6 +658,7 @@ def estimate(
     x0: Optional[Union[Dict[str, Any], _ArrayLike]] = None,
     max_iter: Optional[int] = None,
     callback: Optional[Callable[[Dict[str, Any]], Any]] = None,
+    scan_progress: Optional[bool] = None,
     **options: Any,
 ) -> Dict[str, Any]: ...
 
@@ -669,6 +670,7 @@ def estimate_batch(
     ],
     threads: Optional[int] = None,
     return_errors: Optional[bool] = None,
+    progress: Optional[bool] = None,
     **options: Any,
 ) -> List[Any]: ...
 

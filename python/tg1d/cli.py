@@ -442,7 +442,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if kw is not None:
         assert obs is not None  # the config reader requires [observations] for [estimate]
         _say(f"estimating {', '.join(kw['params'])} ...")
-        res = estimate(problem, obs, callback=_progress, **kw)
+        res = estimate(problem, obs, callback=_progress, scan_progress=True, **kw)
         fitted = res.problem
         summary["outputs"] += _save_result(res, out, args.force)
         summary["estimate"] = _estimate_summary(res)

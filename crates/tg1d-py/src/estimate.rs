@@ -13,8 +13,9 @@ use pyo3::exceptions::PyStopIteration;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 use tg1d_core::model::Problem;
-use tg1d_core::optim::batch::{estimate_jobs, BatchItem, Job, JobResult};
+use tg1d_core::optim::batch::{estimate_jobs_with_progress, BatchItem, Job, JobResult};
 use tg1d_core::optim::estimate::Callback;
+use tg1d_core::optim::scan_report::{with_scan_hook, ScanReport};
 use tg1d_core::optim::{
     self, split_blocks, Bounds, EstimateOptions, EstimateResult, GlobalSearch, IterInfo,
     Regularization,
@@ -483,10 +484,11 @@ fn item_of(
 
 /// Low-level estimation (the public `tg1d.estimate` wraps it): returns a dict of the result.
 /// Options (see [`options_of`]): `gtol`, `ftol`, `maxcor`, `maxls`, `global_search`,
-/// `regularization`, `memory_budget`.
+/// `regularization`, `memory_budget`. `scan_progress=True`: a line on stderr when the global
+/// scan ends (its points, failures, time, best and start J).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (problem, obs, params, x0=None, max_iter=None, callback=None, **options))]
+#[pyo3(signature = (problem, obs, params, x0=None, max_iter=None, callback=None, scan_progress=None, **options))]
 pub fn estimate<'py>(
     py: Python<'py>,
     problem: &Bound<'py, PyAny>,
@@ -495,8 +497,10 @@ pub fn estimate<'py>(
     x0: Option<&Bound<'py, PyAny>>,
     max_iter: Option<&Bound<'py, PyAny>>,
     callback: Option<&Bound<'py, PyAny>>,
+    scan_progress: Option<&Bound<'py, PyAny>>,
     options: Option<&Bound<'py, PyDict>>,
 ) -> Result<Bound<'py, PyDict>> {
+    let scan_progress = flag_or(scan_progress, "scan_progress", false)?;
     let pp = problem_of(problem)?;
     let (mut opts, budget) = options_of(max_iter, options, "estimate")?;
     opts.memory_budget = budget.of(&pp);
@@ -527,16 +531,49 @@ pub fn estimate<'py>(
     let kinds = kinds_of_names(&names)?;
     let res = detached(py, |interrupt| {
         let cb = core_callback(user, interrupt.clone(), names, sizes, kinds);
-        optim::estimate(
-            &item.problem,
-            &item.obs,
-            &item.bounds,
-            item.x0.clone(),
-            &opts,
-            Some(cb),
-        )
+        let run = || {
+            optim::estimate(
+                &item.problem,
+                &item.obs,
+                &item.bounds,
+                item.x0.clone(),
+                &opts,
+                Some(cb),
+            )
+        };
+        if scan_progress {
+            with_scan_hook(
+                |r: &ScanReport| {
+                    // (a line that cannot be written is dropped: the estimation goes on)
+                    Python::attach(|py| {
+                        let _ = crate::periodic::write_stderr(py, &format!("{}\n", scan_line(r)));
+                    });
+                },
+                run,
+            )
+        } else {
+            run()
+        }
     })?;
     result_dict(py, res, pp.memory_budget)
+}
+
+/// The progress line of the end of a global scan.
+fn scan_line(r: &ScanReport) -> String {
+    format!(
+        "tg1d: estimate: global scan: {} points ({} failed) in {:.2} s, best J = {:.6e} (start J = {:.6e})",
+        r.points, r.failed, r.seconds, r.best, r.start
+    )
+}
+
+/// The progress line of item `k` of a batch, the `c`-th of `n` to finish, after `secs` seconds.
+fn batch_line(k: usize, c: usize, n: usize, r: &tg1d_core::Result<JobResult>, secs: f64) -> String {
+    let what = match r {
+        Ok(JobResult::Single(e)) => format!("J = {:.6e}, {} iterations", e.fun, e.nit),
+        Ok(JobResult::Network(e)) => format!("J = {:.6e}, {} iterations", e.fun, e.nit),
+        Err(e) => format!("failed: {e}"),
+    };
+    format!("tg1d: estimate_batch: item {k} done ({c}/{n}): {what}, {secs:.2} s")
 }
 
 /// Many independent estimations in parallel on all cores (`threads=None`) or on `threads`
@@ -547,17 +584,20 @@ pub fn estimate<'py>(
 /// order; the results are bitwise those of the serial runs and of `estimate` item by item. An item that fails
 /// becomes its exception object in the list when `return_errors=True`; otherwise the first
 /// failure is raised, of its class and with its attributes, its index in the message. Options
-/// as for `estimate` (`max_iter` among them).
+/// as for `estimate` (`max_iter` among them). `progress=True`: a line on stderr as each item
+/// finishes (its index, J and iterations or its error, its time).
 #[pyfunction]
-#[pyo3(signature = (items, threads=None, return_errors=None, **options))]
+#[pyo3(signature = (items, threads=None, return_errors=None, progress=None, **options))]
 pub fn estimate_batch<'py>(
     py: Python<'py>,
     items: &Bound<'py, PyAny>,
     threads: Option<&Bound<'py, PyAny>>,
     return_errors: Option<&Bound<'py, PyAny>>,
+    progress: Option<&Bound<'py, PyAny>>,
     options: Option<&Bound<'py, PyDict>>,
 ) -> Result<Bound<'py, PyList>> {
     let return_errors = flag_or(return_errors, "return_errors", false)?;
+    let progress = flag_or(progress, "progress", false)?;
     let (opts, budget) = options_of(None, options, "estimate_batch")?;
     let threads = opt_count(threads, "threads")?;
     tg1d_core::optim::batch::check_threads(threads)?;
@@ -602,7 +642,21 @@ pub fn estimate_batch<'py>(
         });
         batch.push(item);
     }
-    let results = detached(py, |_| estimate_jobs(&batch, &|k| &item_opts[k], threads))?;
+    let n_items = batch.len();
+    let finished = std::sync::atomic::AtomicUsize::new(0);
+    let done = |k: usize, r: &tg1d_core::Result<JobResult>, secs: f64| {
+        if progress {
+            let c = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            let line = batch_line(k, c, n_items, r, secs);
+            // (a line that cannot be written is dropped: the estimation goes on)
+            Python::attach(|py| {
+                let _ = crate::periodic::write_stderr(py, &format!("{line}\n"));
+            });
+        }
+    };
+    let results = detached(py, |_| {
+        estimate_jobs_with_progress(&batch, &|k| &item_opts[k], threads, &done)
+    })?;
     let out = PyList::empty(py);
     for (k, ((r, budget), job)) in results.into_iter().zip(budgets).zip(&batch).enumerate() {
         match (r, job) {

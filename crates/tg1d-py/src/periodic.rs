@@ -136,7 +136,8 @@ fn progress_line(c: &CycleProgress<'_>) -> String {
     )
 }
 
-fn write_stderr(py: Python<'_>, s: &str) -> PyResult<()> {
+/// `s` to Python's `sys.stderr`, flushed.
+pub(crate) fn write_stderr(py: Python<'_>, s: &str) -> PyResult<()> {
     let err = py.import("sys")?.getattr("stderr")?;
     err.call_method1("write", (s,))?;
     err.call_method0("flush")?;

@@ -139,11 +139,32 @@ pub fn estimate_jobs<'a>(
     opts: &(dyn Fn(usize) -> &'a EstimateOptions + Sync),
     threads: Option<usize>,
 ) -> Result<Vec<Result<JobResult>>> {
+    estimate_jobs_with_progress(jobs, opts, threads, &|_, _, _| {})
+}
+
+/// [`estimate_jobs`], calling `done(k, result, seconds)` as soon as item `k` has finished, on
+/// the thread that ran it (items finish in any order when `threads` is not 1; `seconds`: the
+/// wall time of that item). The results are those of [`estimate_jobs`], bitwise.
+///
+/// # Errors
+///
+/// As [`estimate_batch`].
+pub fn estimate_jobs_with_progress<'a>(
+    jobs: &[Job],
+    opts: &(dyn Fn(usize) -> &'a EstimateOptions + Sync),
+    threads: Option<usize>,
+    done: &(dyn Fn(usize, &Result<JobResult>, f64) + Sync),
+) -> Result<Vec<Result<JobResult>>> {
     run_all(
         jobs,
-        &|k, job| match job {
-            Job::Single(it) => run_single(it, opts(k)).map(JobResult::Single),
-            Job::Network(it) => run_network(it, opts(k)).map(JobResult::Network),
+        &|k, job| {
+            let t0 = std::time::Instant::now();
+            let r = match job {
+                Job::Single(it) => run_single(it, opts(k)).map(JobResult::Single),
+                Job::Network(it) => run_network(it, opts(k)).map(JobResult::Network),
+            };
+            done(k, &r, t0.elapsed().as_secs_f64());
+            r
         },
         threads,
     )
@@ -212,5 +233,65 @@ mod tests {
         assert!(e.to_string().contains("threads"), "{e}");
         let opts = EstimateOptions::default();
         assert!(estimate_jobs(&[], &|_| &opts, Some(2)).unwrap().is_empty());
+    }
+
+    #[test]
+    fn progress_reports_every_item_once_with_its_result() {
+        use crate::params::Param;
+        use crate::reference::{estimation_problem, truth_data, TruthOptions};
+        use std::sync::Mutex;
+        let truth = truth_data(&TruthOptions::default()).unwrap();
+        let problem = estimation_problem(&truth, 2.5e5).unwrap();
+        let js = [0, 16, 32];
+        let at =
+            |v: &[f64]| -> Vec<f64> { (0..100).flat_map(|k| js.map(|j| v[k * 33 + j])).collect() };
+        let obs = Observations::new(
+            js.iter().map(|&j| truth.z_sections[j]).collect(),
+            truth.t_instants.clone(),
+            at(&truth.area),
+            at(&truth.flux),
+            vec![1.0],
+            vec![0.1],
+        )
+        .unwrap();
+        let item = |lo: f64| {
+            Job::Single(BatchItem {
+                problem: problem.clone(),
+                obs: obs.clone(),
+                bounds: vec![Bounds {
+                    param: Param::Beta,
+                    lo: vec![lo],
+                    hi: vec![2e6],
+                }],
+                x0: None,
+            })
+        };
+        // the second item fails (its start lies outside its bounds)
+        let jobs = [item(1e4), item(3e5), item(2e4)];
+        let opts = EstimateOptions {
+            max_iter: 3,
+            global_search: crate::optim::GlobalSearch::Off,
+            ..EstimateOptions::default()
+        };
+        let seen = Mutex::new(Vec::new());
+        let r = estimate_jobs_with_progress(&jobs, &|_| &opts, Some(2), &|k, r, secs| {
+            let fun = match r {
+                Ok(JobResult::Single(e)) => Some(e.fun),
+                _ => None,
+            };
+            seen.lock().unwrap().push((k, fun, secs));
+        })
+        .unwrap();
+        let mut seen = seen.into_inner().unwrap();
+        seen.sort_by_key(|s| s.0);
+        assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), [0, 1, 2]);
+        for (k, fun, secs) in &seen {
+            assert!(*secs >= 0.0);
+            match &r[*k] {
+                Ok(JobResult::Single(e)) => assert_eq!(Some(e.fun), *fun, "item {k}"),
+                _ => assert_eq!(*fun, None, "item {k}"),
+            }
+        }
+        assert!(r[0].is_ok() && r[1].is_err() && r[2].is_ok());
     }
 }

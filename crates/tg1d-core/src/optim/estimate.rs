@@ -730,6 +730,7 @@ fn scan_points(opts: &EstimateOptions, prep: &Prepared) -> Result<usize> {
 fn global_scan(obj: &Objective<'_>, points: usize) -> Result<(Vec<f64>, f64, u64)> {
     let prep = obj.prep;
     let y0 = prep.scaling.y(&prep.x0);
+    let t0 = std::time::Instant::now();
     let f0 = obj.raw(&y0);
     if points == 0 {
         return Ok((y0, f0?, 0));
@@ -795,6 +796,8 @@ fn global_scan(obj: &Objective<'_>, points: usize) -> Result<(Vec<f64>, f64, u64
     if let Ok(f) = &f0 {
         best.0 = *f;
     }
+    let failed = values.iter().filter(|v| v.is_err()).count() as u64;
+    let start = f0.as_ref().map_or(f64::NAN, |f| *f);
     for (idx, v) in values.into_iter().enumerate() {
         if let Ok(f) = v {
             if f < best.0 {
@@ -802,6 +805,13 @@ fn global_scan(obj: &Objective<'_>, points: usize) -> Result<(Vec<f64>, f64, u64
             }
         }
     }
+    super::scan_report::report(&super::scan_report::ScanReport {
+        points: total as u64,
+        failed,
+        start,
+        best: best.0,
+        seconds: t0.elapsed().as_secs_f64(),
+    });
     match best.1 {
         Some(idx) => Ok((point(idx), best.0, total as u64)),
         None => Ok((y0, f0?, total as u64)),

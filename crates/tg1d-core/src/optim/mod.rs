@@ -6,6 +6,7 @@ pub mod batch;
 pub mod estimate;
 pub mod network;
 pub mod regularization;
+pub mod scan_report;
 
 pub use estimate::{
     estimate, split_blocks, Bounds, EstimateOptions, EstimateResult, GlobalSearch, IterInfo,
