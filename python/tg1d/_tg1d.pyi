@@ -66,6 +66,7 @@ __all__ = [
     "Windkessel",
     "__version__",
     "_from_json",
+    "cpu_level",
     "estimate",
     "estimate_batch",
     "identifiability",
@@ -660,6 +661,7 @@ def estimate(
     x0: Optional[Union[Dict[str, Any], _ArrayLike]] = None,
     max_iter: Optional[int] = None,
     callback: Optional[Callable[[Dict[str, Any]], Any]] = None,
+    scan_progress: Optional[bool] = None,
     **options: Any,
 ) -> Dict[str, Any]: ...
 
@@ -671,6 +673,7 @@ def estimate_batch(
     ],
     threads: Optional[int] = None,
     return_errors: Optional[bool] = None,
+    progress: Optional[bool] = None,
     **options: Any,
 ) -> List[Any]: ...
 
@@ -708,6 +711,7 @@ class Truth:
 
 def reference_truth(beta1: Optional[float] = None, refine: Optional[int] = None) -> Truth: ...
 def release_snapshot_buffer() -> None: ...
+def cpu_level() -> str: ...
 def load_openbf(
     path: Any, dt: Optional[float] = None, n_cycles: Optional[int] = None, mesh: Optional[str] = None
 ) -> Problem: ...
