@@ -1,0 +1,390 @@
+#!/usr/bin/env python3
+"""Twin study on ADAN56 (Boileau et al. 2015, openBF's input; #17): 41 parameters (the distal
+resistance R2 of all 31 Windkessel outlets and the scalar stiffness `beta` of 10 untapered
+vessels) from flow at 6 "4D-flow planes", one pressure trace (right radial) and cuff systolic /
+diastolic pressure (left brachial), noise-free and with 1 % and 3 % noise; the standard errors
+of `tg1d.identifiability` against the spread over seeds; tg1d.estimate against
+scipy.optimize.minimize(method="L-BFGS-B") fed with tg1d's gradient.
+
+The model (docs/twin-adan56.md): ADAN56 as `tg1d.load_openbf` reads it, on a coarser mesh
+(elements of about H = 0.5 cm, at least 2 per vessel, the fields A0 and beta0 interpolated) and
+dt = 1e-4 s (10 000 steps per cycle, CFL below 0.6 of the limit at the truth). The data are one
+cycle of the truth's periodic state.
+
+Evaluation mode ("periodic restart", docs/twin-adan56.md): the misfit of a parameter point is
+that of ONE cycle started from a fixed state U_k, the periodic state of the current outer
+estimate theta_k (Problem.periodic from the previous U_{k-1}); tg1d.estimate (or scipy) minimizes
+that one-cycle misfit, then U_{k+1} = periodic state at the new estimate, and again, until the
+estimate stops moving. At the fixed point theta* the initial state is the periodic state of
+theta* itself.
+
+Usage:
+    python scripts/twin_adan56.py [--parts free,scipy,ident,noise] [--seeds 3]
+                                  [--levels 0.01,0.03] [--out docs/figures]
+
+Writes OUT/twin_adan56.json (merged with an existing one, part by part) and OUT/twin_adan56.png;
+docs/twin-adan56.md reports a run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import tg1d
+
+DATA = "/work/shared/reference-data/boileau2015_adan56_openBF/adan56.yaml"
+H = 0.5          # target element size (cm)
+DT = 1e-4        # time step (s)
+EVERY = 50       # data every 50 steps = 5 ms (200 frames per cycle)
+TOL = 1e-3       # periodic state: max |P_k - P_k-1| below 1e-3 mmHg (docs/model.md section 9)
+# 4D-flow planes (flow at the vessel's middle node): ascending aorta, descending thoracic aorta,
+# infrarenal abdominal aorta, right common carotid, right renal, right external iliac
+FLOW_SITES = ["aortic_arch_I", "thoracic_aorta_V", "abdominal_aorta_V", "common_carotid_R",
+              "renal_R", "external_iliac_R"]
+PRESSURE_SITE = "radial_R"     # tonometry trace
+CUFF_SITE = "brachial_L"       # cuff systolic / diastolic
+# untapered vessels (A0 and beta0 constant in the file): a `beta` vessel (beta0 = 2 rho A0 beta,
+# docs/model.md section 6) is then exactly the vessel of the file, with one stiffness parameter
+STIFF = ["internal_carotid_R", "external_carotid_R", "vertebral_R", "radial_R",
+         "superior_mesenteric", "renal_R", "common_hepatic", "internal_iliac_R",
+         "profunda_femoris_R", "posterior_tibial_R"]
+START_RANGE = (0.7, 1.4)       # start = truth x uniform factors in this range (seed 0)
+BOUNDS = (0.4, 2.5)            # bounds = truth x these
+MAX_OUTER = 6
+MAX_ITER = 300
+
+
+def log(*a):
+    print(*a, file=sys.stderr, flush=True)
+
+
+def build(h=H, dt=DT):
+    """ADAN56 on elements of about `h` cm (at least 2 per vessel, A0 and beta0 interpolated
+    linearly onto the new nodes), the STIFF vessels built from `beta`; one cycle, from rest."""
+    base = tg1d.load_openbf(DATA, n_cycles=1)
+    net = base.network
+    period = base.t_end
+    n = int(round(period / dt))
+    vessels = {}
+    for name in net.names:
+        v = net.vessels[name]
+        ne = max(2, int(round(v.length / h)))
+        z = np.linspace(v.z[0], v.z[-1], ne + 1)
+        a0 = np.interp(z, v.z, v.area0)
+        kw = dict(nodes=z, area0=a0, alpha=v.alpha, friction=v.friction, density=v.density,
+                  external_pressure=v.external_pressure)
+        if name in STIFF:
+            b = v.beta0 / (2.0 * v.density * v.area0)
+            assert np.ptp(b) <= 1e-12 * b.mean() and v.beta1 == 0.5, name
+            vessels[name] = tg1d.Vessel(beta=float(b.mean()), **kw)
+        else:
+            vessels[name] = tg1d.Vessel(beta0=np.interp(z, v.z, v.beta0), beta1=v.beta1, **kw)
+    cnet = tg1d.Network(vessels=vessels, junctions=net.junctions, inlets=net.inlets,
+                        outlets=net.outlets)
+    return tg1d.Problem(cnet, dt=period / n, n_steps=n)
+
+
+def param_names(problem):
+    net = problem.network
+    wk = [n for n in net.names if isinstance(net.outlets.get(n), tg1d.Windkessel)]
+    return [f"{n}.r2" for n in wk] + [f"{n}.beta" for n in STIFF]
+
+
+def values(problem, names):
+    return np.array([float(problem.get_param(n)) for n in names])
+
+
+def one_cycle(problem, theta, names, initial):
+    """One cycle of the network at parameters `theta` from `initial`."""
+    p = problem.with_params(**dict(zip(names, theta)))
+    return tg1d.Problem(p.network, dt=problem.dt, n_steps=problem.n_steps, initial=initial)
+
+
+def periodic_state(problem, theta, names, initial=None, tol=TOL):
+    """The periodic state at `theta` (Problem.periodic from `initial`; None: rest)."""
+    p = one_cycle(problem, theta, names, initial)
+    t0 = time.perf_counter()
+    res = p.periodic(tol_mmhg=tol, max_cycles=80, require_converged=True)
+    return res.initial, int(res.cycles), time.perf_counter() - t0
+
+
+def mid(v):
+    return v.z.size // 2
+
+
+def soft_cuff(problem, vessel, z):
+    """The model's soft systolic / diastolic values (docs/model.md section 5.1) at `z`, read from
+    the misfit of a cuff datum of 1 with weight 1: J = (f - 1)^2 / 2, f > 1 (Python has no view
+    of the clinical model values)."""
+    T = problem.n_steps * problem.dt
+    out = []
+    for kind in ("systolic", "diastolic"):
+        kw = {"systolic": float("nan"), "diastolic": float("nan")}
+        kw[kind] = 1.0
+        kw[f"weight_{kind}"] = 1.0
+        c = tg1d.CuffPressure(z=z, t_window=(0.0, T), vessel=vessel, **kw)
+        out.append(1.0 + math.sqrt(2.0 * problem.misfit([c]).J))
+    return out
+
+
+def make_data(twin, level=0.0, seed=0):
+    """Flow at the FLOW_SITES' middle nodes, pressure at PRESSURE_SITE's, every EVERY steps of
+    the cycle (step 0 left out: the initial state is not a parameter), cuff values at
+    CUFF_SITE's middle node over the cycle. Gaussian noise of `level` times each signal's range
+    (the cuff: times the site's pulse pressure); weight 1 / that range, so every datum has
+    w * sigma = level (the misfit is the negative log-likelihood times level^2)."""
+    sim = twin.simulate(every=EVERY)
+    t = sim.t[1:]
+    rng = np.random.default_rng(seed)
+    obs, scales = [], {}
+    for name in FLOW_SITES:
+        v = sim[name]
+        i = mid(v)
+        q = v.flux[1:, i]
+        r = float(np.ptp(q))
+        scales[f"{name}.flux"] = r
+        qd = q + level * r * rng.standard_normal(q.size)
+        obs.append(tg1d.Observations(z=[v.z[i]], t=t, flux=qd[:, None], weight_flux=1.0 / r,
+                                     vessel=name))
+    v = sim[PRESSURE_SITE]
+    i = mid(v)
+    p = v.pressure[1:, i]
+    r = float(np.ptp(p))
+    scales[f"{PRESSURE_SITE}.pressure"] = r
+    pd = p + level * r * rng.standard_normal(p.size)
+    obs.append(tg1d.Observations(z=[v.z[i]], t=t, pressure=pd[:, None], weight_pressure=1.0 / r,
+                                 vessel=PRESSURE_SITE))
+    waveforms = list(obs)
+    v = sim[CUFF_SITE]
+    zc = float(v.z[mid(v)])
+    sys_, dia = soft_cuff(twin, CUFF_SITE, zc)
+    pp = sys_ - dia
+    scales["cuff_pulse_pressure"] = pp
+    e = level * pp * rng.standard_normal(2)
+    T = twin.n_steps * twin.dt
+    obs.append(tg1d.CuffPressure(z=zc, t_window=(0.0, T), systolic=sys_ + e[0],
+                                 diastolic=dia + e[1], weight_systolic=1.0 / pp,
+                                 weight_diastolic=1.0 / pp, vessel=CUFF_SITE))
+    return obs, waveforms, scales
+
+
+class Scipy:
+    """The one-cycle misfit in tg1d.estimate's scaled variables y = (theta - lo) / (hi - lo),
+    divided by its value at the start (docs/model.md section 6; optim/estimate.rs `estimate`),
+    for scipy.optimize.minimize(jac=True, method="L-BFGS-B")."""
+
+    def __init__(self, problem, obs, names, lo, hi, theta0):
+        self.p, self.obs, self.names, self.lo, self.hi = problem, obs, names, lo, hi
+        self.nfev = 0
+        self.scale = 1.0
+        j0, _ = self.raw(theta0)
+        self.scale = j0 if j0 > 0 else 1.0
+
+    def raw(self, theta):
+        q = self.p.with_params(**dict(zip(self.names, theta)))
+        J, g = q.gradient(self.obs, wrt=self.names)
+        self.nfev += 1
+        return J, np.array([float(g[n]) for n in self.names])
+
+    def __call__(self, y):
+        theta = self.lo + (self.hi - self.lo) * y
+        J, g = self.raw(theta)
+        return J / self.scale, g * (self.hi - self.lo) / self.scale
+
+
+def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label=""):
+    """The periodic-restart estimation (module docstring): outer passes of (periodic state at the
+    current estimate, inner L-BFGS on the one-cycle misfit from it) until the estimate moves by
+    less than 1e-6 relative in a pass, or MAX_OUTER passes. Returns a record."""
+    t_all = time.perf_counter()
+    theta = theta0.copy()
+    state, cyc, sec = periodic_state(base, theta, names, None)
+    passes = [{"periodic_cycles": cyc, "periodic_seconds": round(sec, 2)}]
+    log(f"[{label}] periodic state at the start: {cyc} cycles, {sec:.1f} s")
+    nit = nfev = 0
+    for k in range(MAX_OUTER):
+        p = one_cycle(base, theta, names, state)
+        t0 = time.perf_counter()
+        if inner == "tg1d":
+            res = tg1d.estimate(p, obs, params={n: (a, b) for n, a, b in zip(names, lo, hi)},
+                                max_iter=MAX_ITER, progress=False)
+            new = np.array([float(res.params[n]) for n in names])
+            rec = {"nit": int(res.nit), "nfev": int(res.nfev), "termination": res.termination,
+                   "J": float(res.fun), "J_rel": float(res.J_rel)}
+        else:
+            from scipy.optimize import minimize
+            f = Scipy(p, obs, names, lo, hi, theta)
+            y0 = (theta - lo) / (hi - lo)
+            r = minimize(f, y0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(y0),
+                         options={"maxiter": MAX_ITER, "ftol": 1e-10, "gtol": 1e-8, "maxcor": 10})
+            new = lo + (hi - lo) * r.x
+            rec = {"nit": int(r.nit), "nfev": int(f.nfev), "termination": str(r.message),
+                   "J": float(r.fun * f.scale)}
+        rec["seconds"] = round(time.perf_counter() - t0, 2)
+        move = float(np.max(np.abs(new - theta) / np.abs(theta)))
+        rec["max_rel_move"] = move
+        theta = new
+        nit += rec["nit"]
+        nfev += rec["nfev"]
+        state, cyc, sec = periodic_state(base, theta, names, state)
+        rec.update(periodic_cycles=cyc, periodic_seconds=round(sec, 2))
+        passes.append(rec)
+        log(f"[{label}] pass {k + 1}: {json.dumps(rec)}")
+        if move < 1e-6 or (budget and time.perf_counter() - t_all > budget):
+            break
+    # the misfit at the estimate, one cycle from its own periodic state (the exact periodic
+    # objective up to TOL) against the last pass's value
+    J_exact = one_cycle(base, theta, names, state).misfit(obs).J
+    return {"inner": inner, "theta": theta.tolist(), "nit": nit, "nfev": nfev,
+            "passes": passes, "J_final_pass": passes[-1]["J"], "J_periodic": float(J_exact),
+            "seconds": round(time.perf_counter() - t_all, 1)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--parts", default="free,scipy,ident,noise")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--levels", default="0.01,0.03")
+    ap.add_argument("--out", default="docs/figures")
+    a = ap.parse_args()
+    parts = a.parts.split(",")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jpath = out / "twin_adan56.json"
+    doc = json.loads(jpath.read_text()) if jpath.exists() else {}
+
+    def save():
+        jpath.write_text(json.dumps(doc, indent=1))
+
+    t0 = time.perf_counter()
+    base = build()
+    names = param_names(base)
+    true = values(base, names)
+    nodes = sum(v.z.size for v in base.network.vessels.values())
+    state_t, cyc_t, sec_t = periodic_state(base, true, names, None)
+    twin = one_cycle(base, true, names, state_t)
+    t1 = time.perf_counter()
+    twin.simulate(every=base.n_steps)
+    cycle_s = time.perf_counter() - t1
+    obs0, wave0, scales = make_data(twin)
+    t1 = time.perf_counter()
+    twin.gradient(obs0, wrt=names)
+    grad_s = time.perf_counter() - t1
+    rng = np.random.default_rng(0)
+    theta0 = true * rng.uniform(*START_RANGE, size=true.size)
+    lo, hi = BOUNDS[0] * true, BOUNDS[1] * true
+    doc["setup"] = {
+        "names": names, "truth": true.tolist(), "start": theta0.tolist(), "bounds": list(BOUNDS),
+        "vessels": len(base.network), "nodes": nodes, "dt": base.dt, "steps_per_cycle": base.n_steps,
+        "h_cm": H, "every": EVERY, "tol_mmhg": TOL, "flow_sites": FLOW_SITES,
+        "pressure_site": PRESSURE_SITE, "cuff_site": CUFF_SITE, "scales": scales,
+        "truth_periodic_cycles": cyc_t, "truth_periodic_seconds": round(sec_t, 1),
+        "cycle_seconds": round(cycle_s, 2), "gradient_seconds": round(grad_s, 2),
+        "J_start": float(one_cycle(base, theta0, names, state_t).misfit(obs0).J),
+        "threads": os.environ.get("RAYON_NUM_THREADS", "1 (estimate is single-threaded)"),
+    }
+    log(json.dumps(doc["setup"]))
+    save()
+
+    def errors(rec):
+        th = np.array(rec["theta"])
+        rec["rel_error"] = ((th - true) / true).tolist()
+        rec["max_abs_rel_error"] = float(np.max(np.abs(rec["rel_error"])))
+        return rec
+
+    if "free" in parts:
+        rec = errors(fit(base, names, obs0, theta0, lo, hi, "tg1d", label="free tg1d"))
+        doc["free"] = rec
+        save()
+    if "scipy" in parts:
+        rec = errors(fit(base, names, obs0, theta0, lo, hi, "scipy", label="free scipy"))
+        doc["scipy"] = rec
+        save()
+    if "ident" in parts:
+        # waveforms only: tg1d.identifiability refuses clinical data (README, limits)
+        t1 = time.perf_counter()
+        ident = tg1d.identifiability(twin, wave0, names, noise={"flux": 1.0, "pressure": 1.0})
+        gn = np.asarray(ident["gauss_newton"])
+        d = np.diag(true)
+        h_rel = d @ gn @ d          # Gauss-Newton matrix in relative parameters dtheta/theta
+        # with w * sigma = level on every datum, C = level^2 H^-1 (docs/identifiability.md)
+        cov1 = np.linalg.pinv(h_rel, rcond=1e-14)
+        ev, evec = np.linalg.eigh(h_rel)
+        doc["ident"] = {"se_rel_per_unit_noise": np.sqrt(np.maximum(np.diag(cov1), 0)).tolist(),
+                        "eigenvalues_rel": ev.tolist(),
+                        "weakest_direction": evec[:, 0].tolist(),
+                        "seconds": round(time.perf_counter() - t1, 1)}
+        save()
+    if "noise" in parts:
+        doc.setdefault("noisy", [])
+        for level in [float(x) for x in a.levels.split(",")]:
+            for s in range(a.seeds):
+                seed = 100 + s
+                if any(r["level"] == level and r["seed"] == seed for r in doc["noisy"]):
+                    continue
+                obs, _, _ = make_data(twin, level, seed)
+                rec = errors(fit(base, names, obs, theta0, lo, hi, "tg1d",
+                                 label=f"noise {level} seed {seed}"))
+                rec.update(level=level, seed=seed)
+                doc["noisy"].append(rec)
+                save()
+    doc["seconds_this_run"] = round(time.perf_counter() - t0, 1)
+    save()
+    plot(doc, out)
+    return 0
+
+
+def plot(doc, out):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    names = doc["setup"]["names"]
+    k = np.arange(len(names))
+    fig, axes = plt.subplots(2, 1, figsize=(13, 8))
+    ax = axes[0]
+    if "free" in doc:
+        ax.semilogy(k, np.maximum(np.abs(doc["free"]["rel_error"]), 1e-12), "k.",
+                    label="noise-free, tg1d.estimate")
+    if "scipy" in doc:
+        ax.semilogy(k + 0.2, np.maximum(np.abs(doc["scipy"]["rel_error"]), 1e-12), "r+",
+                    label="noise-free, scipy L-BFGS-B")
+    if "ident" in doc:
+        se = np.array(doc["ident"]["se_rel_per_unit_noise"])
+        ax.semilogy(k, se * 0.01, "b_", ms=10, label="SE at 1 % noise (identifiability)")
+    start = np.array(doc["setup"]["start"]) / np.array(doc["setup"]["truth"]) - 1
+    ax.semilogy(k, np.abs(start), "x", color="grey", label="start")
+    ax.axhline(1e-3, color="grey", lw=0.5)
+    ax.set_xticks(k, [n.replace(".", "\n") for n in names], fontsize=5)
+    ax.set_ylabel("|estimate/truth - 1|")
+    ax.legend(fontsize=7, ncol=4)
+    ax.set_title("ADAN56 twin, 41 parameters: 6 flow planes, radial pressure, brachial cuff")
+    ax = axes[1]
+    for r in doc.get("noisy", []):
+        if "ident" not in doc:
+            break
+        se = np.array(doc["ident"]["se_rel_per_unit_noise"]) * r["level"]
+        z = np.array(r["rel_error"]) / np.where(se > 0, se, np.nan)
+        ax.plot(k + (0.15 if r["level"] > 0.02 else -0.15), z, "o" if r["level"] < 0.02 else "s",
+                ms=3, color="C0" if r["level"] < 0.02 else "C1", alpha=0.7)
+    ax.axhline(2, color="k", lw=0.5)
+    ax.axhline(-2, color="k", lw=0.5)
+    ax.set_ylim(-8, 8)
+    ax.set_xticks(k, [n.replace(".", "\n") for n in names], fontsize=5)
+    ax.set_ylabel("(estimate - truth) / SE")
+    ax.set_title("noisy fits (blue 1 %, orange 3 %): error in units of the reported standard error")
+    fig.tight_layout()
+    fig.savefig(out / "twin_adan56.png", dpi=120)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
