@@ -57,8 +57,9 @@ STIFF = ["internal_carotid_R", "external_carotid_R", "vertebral_R", "radial_R",
          "profunda_femoris_R", "posterior_tibial_R"]
 START_RANGE = (0.7, 1.4)       # start = truth x uniform factors in this range (seed 0)
 BOUNDS = (0.4, 2.5)            # bounds = truth x these
-MAX_OUTER = 6
-MAX_ITER = 300
+MAX_OUTER = 15
+SHORT_ITER = 20    # inner iterations per pass while the estimate still moves by > 1e-3 in a pass
+MAX_ITER = 300     # then: the inner search runs to its own convergence
 
 
 def log(*a):
@@ -199,22 +200,34 @@ class Scipy:
         return J / self.scale, g * (self.hi - self.lo) / self.scale
 
 
-def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label=""):
+def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", truth=None,
+        state0=None):
     """The periodic-restart estimation (module docstring): outer passes of (periodic state at the
-    current estimate, inner L-BFGS on the one-cycle misfit from it) until the estimate moves by
-    less than 1e-6 relative in a pass, or MAX_OUTER passes. Returns a record."""
+    current estimate, inner L-BFGS on the one-cycle misfit from it: SHORT_ITER iterations while
+    the estimate moves by more than 1e-3 relative in a pass, MAX_ITER after) until the estimate
+    moves by less than 1e-6 relative in a pass, MAX_OUTER passes, or `budget` seconds (no new
+    pass started after it). Returns a record."""
     t_all = time.perf_counter()
     theta = theta0.copy()
-    state, cyc, sec = periodic_state(base, theta, names, None)
+    state, cyc, sec = periodic_state(base, theta, names, state0)
     passes = [{"periodic_cycles": cyc, "periodic_seconds": round(sec, 2)}]
     log(f"[{label}] periodic state at the start: {cyc} cycles, {sec:.1f} s")
     nit = nfev = 0
+    move = 1.0
+    deadline = t_all + budget if budget else float("inf")
+
+    def stop(*_):
+        # the budget also ends the inner search (tg1d.estimate and scipy both stop on it)
+        if time.perf_counter() > deadline:
+            raise StopIteration
+
     for k in range(MAX_OUTER):
+        iters = SHORT_ITER if move > 1e-3 else MAX_ITER
         p = one_cycle(base, theta, names, state)
         t0 = time.perf_counter()
         if inner == "tg1d":
             res = tg1d.estimate(p, obs, params={n: (a, b) for n, a, b in zip(names, lo, hi)},
-                                max_iter=MAX_ITER, progress=False)
+                                max_iter=iters, progress=True, callback=stop)
             new = np.array([float(res.params[n]) for n in names])
             rec = {"nit": int(res.nit), "nfev": int(res.nfev), "termination": res.termination,
                    "J": float(res.fun), "J_rel": float(res.J_rel)}
@@ -223,21 +236,25 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label=""):
             f = Scipy(p, obs, names, lo, hi, theta)
             y0 = (theta - lo) / (hi - lo)
             r = minimize(f, y0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(y0),
-                         options={"maxiter": MAX_ITER, "ftol": 1e-10, "gtol": 1e-8, "maxcor": 10})
+                         options={"maxiter": iters, "ftol": 1e-10, "gtol": 1e-8, "maxcor": 10},
+                         callback=stop)
             new = lo + (hi - lo) * r.x
             rec = {"nit": int(r.nit), "nfev": int(f.nfev), "termination": str(r.message),
                    "J": float(r.fun * f.scale)}
         rec["seconds"] = round(time.perf_counter() - t0, 2)
+        rec["max_iter"] = iters
         move = float(np.max(np.abs(new - theta) / np.abs(theta)))
         rec["max_rel_move"] = move
         theta = new
         nit += rec["nit"]
         nfev += rec["nfev"]
         state, cyc, sec = periodic_state(base, theta, names, state)
-        rec.update(periodic_cycles=cyc, periodic_seconds=round(sec, 2))
+        rec.update(periodic_cycles=cyc, periodic_seconds=round(sec, 2),
+                   elapsed=round(time.perf_counter() - t_all, 1),
+                   max_rel_error_vs=None if truth is None else float(np.max(np.abs(theta / truth - 1))))
         passes.append(rec)
         log(f"[{label}] pass {k + 1}: {json.dumps(rec)}")
-        if move < 1e-6 or (budget and time.perf_counter() - t_all > budget):
+        if move < 1e-6 or time.perf_counter() > deadline:
             break
     # the misfit at the estimate, one cycle from its own periodic state (the exact periodic
     # objective up to TOL) against the last pass's value
@@ -249,10 +266,12 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label=""):
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--parts", default="free,scipy,ident,noise")
+    ap.add_argument("--parts", default="free,scipy,ident,noise,line")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--levels", default="0.01,0.03")
     ap.add_argument("--out", default="docs/figures")
+    ap.add_argument("--budget", type=float, default=600.0,
+                    help="seconds after which a fit starts no new pass (the issue's 10 minutes)")
     a = ap.parse_args()
     parts = a.parts.split(",")
     out = Path(a.out)
@@ -300,11 +319,13 @@ def main() -> int:
         return rec
 
     if "free" in parts:
-        rec = errors(fit(base, names, obs0, theta0, lo, hi, "tg1d", label="free tg1d"))
+        rec = errors(fit(base, names, obs0, theta0, lo, hi, "tg1d", label="free tg1d", truth=true,
+                         budget=a.budget))
         doc["free"] = rec
         save()
     if "scipy" in parts:
-        rec = errors(fit(base, names, obs0, theta0, lo, hi, "scipy", label="free scipy"))
+        rec = errors(fit(base, names, obs0, theta0, lo, hi, "scipy", label="free scipy", truth=true,
+                         budget=a.budget))
         doc["scipy"] = rec
         save()
     if "ident" in parts:
@@ -330,11 +351,28 @@ def main() -> int:
                 if any(r["level"] == level and r["seed"] == seed for r in doc["noisy"]):
                     continue
                 obs, _, _ = make_data(twin, level, seed)
-                rec = errors(fit(base, names, obs, theta0, lo, hi, "tg1d",
-                                 label=f"noise {level} seed {seed}"))
+                # from the truth and its periodic state: these fits measure the estimator's
+                # spread against the standard errors, not the way from a far start
+                rec = errors(fit(base, names, obs, true, lo, hi, "tg1d",
+                                 label=f"noise {level} seed {seed}", truth=true, state0=state_t,
+                                 budget=a.budget))
                 rec.update(level=level, seed=seed)
                 doc["noisy"].append(rec)
                 save()
+    if "line" in parts:
+        # the exact periodic misfit along the straight line from the start to the truth (each
+        # point's periodic state from the previous one's): a basin check in 41 dimensions where
+        # the 16-point / 8 x 8 scan of one or two components (docs/model.md section 6) cannot go
+        t1 = time.perf_counter()
+        line, state = [], None
+        for s_ in np.linspace(0.0, 1.0, 11):
+            th = theta0 + s_ * (true - theta0)
+            state, cyc, _ = periodic_state(base, th, names, state)
+            line.append({"s": float(s_), "J": float(one_cycle(base, th, names, state).misfit(obs0).J),
+                         "cycles": cyc})
+            log(json.dumps(line[-1]))
+        doc["line"] = {"points": line, "seconds": round(time.perf_counter() - t1, 1)}
+        save()
     doc["seconds_this_run"] = round(time.perf_counter() - t0, 1)
     save()
     plot(doc, out)
