@@ -208,6 +208,7 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", t
     moves by less than 1e-6 relative in a pass, MAX_OUTER passes, or `budget` seconds (no new
     pass started after it). Returns a record."""
     t_all = time.perf_counter()
+    c_all = time.process_time()
     theta = theta0.copy()
     state, cyc, sec = periodic_state(base, theta, names, state0)
     passes = [{"periodic_cycles": cyc, "periodic_seconds": round(sec, 2)}]
@@ -251,6 +252,7 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", t
         state, cyc, sec = periodic_state(base, theta, names, state)
         rec.update(periodic_cycles=cyc, periodic_seconds=round(sec, 2),
                    elapsed=round(time.perf_counter() - t_all, 1),
+                   cpu=round(time.process_time() - c_all, 1),
                    max_rel_error_vs=None if truth is None else float(np.max(np.abs(theta / truth - 1))))
         passes.append(rec)
         log(f"[{label}] pass {k + 1}: {json.dumps(rec)}")
@@ -261,7 +263,8 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", t
     J_exact = one_cycle(base, theta, names, state).misfit(obs).J
     return {"inner": inner, "theta": theta.tolist(), "nit": nit, "nfev": nfev,
             "passes": passes, "J_final_pass": passes[-1]["J"], "J_periodic": float(J_exact),
-            "seconds": round(time.perf_counter() - t_all, 1)}
+            "seconds": round(time.perf_counter() - t_all, 1),
+            "cpu_seconds": round(time.process_time() - c_all, 1)}
 
 
 def main() -> int:
@@ -272,6 +275,8 @@ def main() -> int:
     ap.add_argument("--out", default="docs/figures")
     ap.add_argument("--budget", type=float, default=600.0,
                     help="seconds after which a fit starts no new pass (the issue's 10 minutes)")
+    ap.add_argument("--noise-budget", type=float, default=300.0,
+                    help="the same for each noisy fit (which starts at the truth)")
     a = ap.parse_args()
     parts = a.parts.split(",")
     out = Path(a.out)
@@ -282,6 +287,10 @@ def main() -> int:
     def save():
         jpath.write_text(json.dumps(doc, indent=1))
 
+    if parts == ["report"]:
+        print(report(doc))
+        plot(doc, out)
+        return 0
     t0 = time.perf_counter()
     base = build()
     names = param_names(base)
@@ -323,11 +332,6 @@ def main() -> int:
                          budget=a.budget))
         doc["free"] = rec
         save()
-    if "scipy" in parts:
-        rec = errors(fit(base, names, obs0, theta0, lo, hi, "scipy", label="free scipy", truth=true,
-                         budget=a.budget))
-        doc["scipy"] = rec
-        save()
     if "ident" in parts:
         # waveforms only: tg1d.identifiability refuses clinical data (README, limits)
         t1 = time.perf_counter()
@@ -343,6 +347,11 @@ def main() -> int:
                         "weakest_direction": evec[:, 0].tolist(),
                         "seconds": round(time.perf_counter() - t1, 1)}
         save()
+    if "scipy" in parts:
+        rec = errors(fit(base, names, obs0, theta0, lo, hi, "scipy", label="free scipy", truth=true,
+                         budget=a.budget))
+        doc["scipy"] = rec
+        save()
     if "noise" in parts:
         doc.setdefault("noisy", [])
         for level in [float(x) for x in a.levels.split(",")]:
@@ -355,7 +364,7 @@ def main() -> int:
                 # spread against the standard errors, not the way from a far start
                 rec = errors(fit(base, names, obs, true, lo, hi, "tg1d",
                                  label=f"noise {level} seed {seed}", truth=true, state0=state_t,
-                                 budget=a.budget))
+                                 budget=a.noise_budget))
                 rec.update(level=level, seed=seed)
                 doc["noisy"].append(rec)
                 save()
@@ -377,6 +386,43 @@ def main() -> int:
     save()
     plot(doc, out)
     return 0
+
+
+def report(doc):
+    """Markdown tables of a run (docs/twin-adan56.md quotes them)."""
+    st = doc["setup"]
+    names, true = st["names"], np.array(st["truth"])
+    lines = []
+    fits = [("noise-free, tg1d.estimate", doc.get("free")), ("noise-free, scipy L-BFGS-B", doc.get("scipy"))]
+    fits += [(f"{r['level'] * 100:.0f} % noise, seed {r['seed']} (from the truth)", r) for r in doc.get("noisy", [])]
+    lines.append("| fit | passes | iterations | gradient evaluations | wall s | CPU s | J (last pass) | J periodic | max rel. error |")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
+    for label, r in fits:
+        if r is None:
+            continue
+        lines.append(f"| {label} | {len(r['passes']) - 1} | {r['nit']} | {r['nfev']} | {r['seconds']} | "
+                     f"{r.get('cpu_seconds', '–')} | {r['J_final_pass']:.3e} | {r['J_periodic']:.3e} | "
+                     f"{r['max_abs_rel_error']:.2e} |")
+    se = np.array(doc["ident"]["se_rel_per_unit_noise"]) if "ident" in doc else None
+    lines.append("")
+    head = "| parameter | start / truth | noise-free rel. error (tg1d) | (scipy) | SE at 1 % noise | spread 1 % | SE at 3 % | spread 3 % | max abs(error)/SE |"
+    lines.append(head)
+    lines.append("|---|---|---|---|---|---|---|---|---|")
+    noisy = doc.get("noisy", [])
+    for k, n in enumerate(names):
+        row = [n, f"{st['start'][k] / true[k]:.3f}"]
+        for key in ("free", "scipy"):
+            row.append(f"{doc[key]['rel_error'][k]:+.1e}" if key in doc else "–")
+        zmax = 0.0
+        for level in (0.01, 0.03):
+            row.append(f"{se[k] * level * 100:.2g} %" if se is not None else "–")
+            e = [r["rel_error"][k] for r in noisy if r["level"] == level]
+            row.append(f"{np.std(e, ddof=1) * 100:.2g} %" if len(e) > 1 else "–")
+            if se is not None and e:
+                zmax = max(zmax, max(abs(x) / (se[k] * level) for x in e))
+        row.append(f"{zmax:.2f}" if noisy and se is not None else "–")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
 
 
 def plot(doc, out):
