@@ -368,6 +368,30 @@ def main() -> int:
                 rec.update(level=level, seed=seed)
                 doc["noisy"].append(rec)
                 save()
+    if "oracle" in parts:
+        # a diagnostic, not a method: one inner search of up to MAX_ITER iterations from the
+        # truth's own periodic state (unknown in practice), no restarts: what the L-BFGS alone
+        # achieves on the 41 parameters in the budget, without the restarts' lost memory
+        t1, c1 = time.perf_counter(), time.process_time()
+        p = one_cycle(base, theta0, names, state_t)
+        hist = []
+
+        def cb(info):
+            x = np.array([float(info["params"][n]) for n in names])
+            hist.append([round(time.perf_counter() - t1, 1), float(info["fun"]), int(info["nfev"]),
+                         float(np.max(np.abs(x / true - 1)))])
+            if time.perf_counter() - t1 > a.budget:
+                raise StopIteration
+
+        res = tg1d.estimate(p, obs0, params={n: (x, y) for n, x, y in zip(names, lo, hi)},
+                            max_iter=MAX_ITER, progress=True, callback=cb)
+        th = np.array([float(res.params[n]) for n in names])
+        doc["oracle"] = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+                                "termination": res.termination, "J": float(res.fun),
+                                "seconds": round(time.perf_counter() - t1, 1),
+                                "cpu_seconds": round(time.process_time() - c1, 1),
+                                "history": hist})
+        save()
     if "line" in parts:
         # the exact periodic misfit along the straight line from the start to the truth (each
         # point's periodic state from the previous one's): a basin check in 41 dimensions where
@@ -422,6 +446,28 @@ def report(doc):
                 zmax = max(zmax, max(abs(x) / (se[k] * level) for x in e))
         row.append(f"{zmax:.2f}" if noisy and se is not None else "–")
         lines.append("| " + " | ".join(row) + " |")
+    if se is not None:
+        ev = np.array(doc["ident"]["eigenvalues_rel"])
+        lines.append("")
+        lines.append(f"Gauss-Newton matrix in relative parameters: eigenvalues {ev.min():.2e} .. "
+                     f"{ev.max():.2e} (condition {ev.max() / ev.min():.1e}); "
+                     f"{int(np.sum(ev < 1e-4 * ev.max()))} below 1e-4 of the largest.")
+        order = np.argsort(se)
+        for cut in (1.0, 5.0):
+            sel = [names[i] for i in order if se[i] <= cut]
+            lines.append(f"SE at 1 % noise <= {cut:g} %: {len(sel)} parameters: {', '.join(sel)}")
+        lines.append(f"SE at 1 % noise > 10 %: {int(np.sum(se > 10))} parameters")
+        for key in ("free", "scipy", "oracle"):
+            if key in doc:
+                e = np.abs(doc[key]["rel_error"])
+                det = se <= 1.0
+                lines.append(f"{key}: |error| < 1e-3 for {int(np.sum(e < 1e-3))} of 41; "
+                             f"largest |error| over the SE <= 1 % set {e[det].max():.1e}, "
+                             f"over the SE <= 5 % set {e[se <= 5.0].max():.1e}")
+    if "line" in doc:
+        lines.append("")
+        lines.append("J (periodic) along start -> truth: " + ", ".join(
+            f"s={q['s']:.1f}: {q['J']:.3e}" for q in doc["line"]["points"]))
     return "\n".join(lines)
 
 
@@ -434,25 +480,29 @@ def plot(doc, out):
         return
     names = doc["setup"]["names"]
     k = np.arange(len(names))
-    fig, axes = plt.subplots(2, 1, figsize=(13, 8))
-    ax = axes[0]
+    fig = plt.figure(figsize=(13, 13))
+    gs = fig.add_gridspec(3, 2)
+    ax = fig.add_subplot(gs[0, :])
     if "free" in doc:
-        ax.semilogy(k, np.maximum(np.abs(doc["free"]["rel_error"]), 1e-12), "k.",
-                    label="noise-free, tg1d.estimate")
+        ax.semilogy(k, np.maximum(np.abs(doc["free"]["rel_error"]), 1e-12), "k.", ms=8,
+                    label="noise-free, tg1d.estimate (periodic restart)")
     if "scipy" in doc:
         ax.semilogy(k + 0.2, np.maximum(np.abs(doc["scipy"]["rel_error"]), 1e-12), "r+",
-                    label="noise-free, scipy L-BFGS-B")
+                    label="noise-free, scipy L-BFGS-B (periodic restart)")
+    if "oracle" in doc:
+        ax.semilogy(k - 0.2, np.maximum(np.abs(doc["oracle"]["rel_error"]), 1e-12), "g^", ms=4,
+                    label="noise-free, one search from the truth's periodic state")
     if "ident" in doc:
         se = np.array(doc["ident"]["se_rel_per_unit_noise"])
-        ax.semilogy(k, se * 0.01, "b_", ms=10, label="SE at 1 % noise (identifiability)")
+        ax.semilogy(k, se * 0.01, "b_", ms=12, label="SE at 1 % noise (identifiability)")
     start = np.array(doc["setup"]["start"]) / np.array(doc["setup"]["truth"]) - 1
     ax.semilogy(k, np.abs(start), "x", color="grey", label="start")
     ax.axhline(1e-3, color="grey", lw=0.5)
-    ax.set_xticks(k, [n.replace(".", "\n") for n in names], fontsize=5)
+    ax.set_xticks(k, names, fontsize=6, rotation=90)
     ax.set_ylabel("|estimate/truth - 1|")
-    ax.legend(fontsize=7, ncol=4)
+    ax.legend(fontsize=7, ncol=3)
     ax.set_title("ADAN56 twin, 41 parameters: 6 flow planes, radial pressure, brachial cuff")
-    ax = axes[1]
+    ax = fig.add_subplot(gs[1, :])
     for r in doc.get("noisy", []):
         if "ident" not in doc:
             break
@@ -462,12 +512,31 @@ def plot(doc, out):
                 ms=3, color="C0" if r["level"] < 0.02 else "C1", alpha=0.7)
     ax.axhline(2, color="k", lw=0.5)
     ax.axhline(-2, color="k", lw=0.5)
-    ax.set_ylim(-8, 8)
-    ax.set_xticks(k, [n.replace(".", "\n") for n in names], fontsize=5)
+    ax.set_ylim(-6, 6)
+    ax.set_xticks(k, names, fontsize=6, rotation=90)
     ax.set_ylabel("(estimate - truth) / SE")
-    ax.set_title("noisy fits (blue 1 %, orange 3 %): error in units of the reported standard error")
+    ax.set_title("noisy fits from the truth (blue 1 %, orange 3 %): error in units of the reported SE")
+    ax = fig.add_subplot(gs[2, 0])
+    for key, c in (("free", "k"), ("scipy", "r")):
+        if key in doc:
+            ps = [q for q in doc[key]["passes"][1:]]
+            ax.semilogy([q["elapsed"] for q in ps], [q["J"] for q in ps], c + "o-", ms=3,
+                        label=f"{key}: J at the end of each pass")
+    if "oracle" in doc and doc["oracle"]["history"]:
+        h = np.array(doc["oracle"]["history"])
+        ax.semilogy(h[:, 0], h[:, 1], "g-", label="one search from the truth's periodic state")
+    ax.axvline(600, color="grey", lw=0.5)
+    ax.set_xlabel("wall time (s)")
+    ax.set_ylabel("J")
+    ax.legend(fontsize=7)
+    ax = fig.add_subplot(gs[2, 1])
+    if "ident" in doc:
+        ev = np.array(doc["ident"]["eigenvalues_rel"])
+        ax.semilogy(np.arange(ev.size), np.maximum(ev, 1e-30), "b.")
+        ax.set_xlabel("eigenvalue index")
+        ax.set_ylabel("eigenvalue of the Gauss-Newton matrix (relative parameters)")
     fig.tight_layout()
-    fig.savefig(out / "twin_adan56.png", dpi=120)
+    fig.savefig(out / "twin_adan56.png", dpi=110)
 
 
 if __name__ == "__main__":
