@@ -419,14 +419,29 @@ def report(doc):
     lines = []
     fits = [("noise-free, tg1d.estimate", doc.get("free")), ("noise-free, scipy L-BFGS-B", doc.get("scipy"))]
     fits += [(f"{r['level'] * 100:.0f} % noise, seed {r['seed']} (from the truth)", r) for r in doc.get("noisy", [])]
-    lines.append("| fit | passes | iterations | gradient evaluations | wall s | CPU s | J (last pass) | J periodic | max rel. error |")
-    lines.append("|---|---|---|---|---|---|---|---|---|")
+    lines.append("| fit | passes | iterations | evaluations | wall s | CPU s | periodic-state cycles (s) | J (last pass) | J periodic | max rel. error |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for label, r in fits:
         if r is None:
             continue
+        pc = sum(q["periodic_cycles"] for q in r["passes"])
+        psec = sum(q["periodic_seconds"] for q in r["passes"])
         lines.append(f"| {label} | {len(r['passes']) - 1} | {r['nit']} | {r['nfev']} | {r['seconds']} | "
-                     f"{r.get('cpu_seconds', '–')} | {r['J_final_pass']:.3e} | {r['J_periodic']:.3e} | "
+                     f"{r.get('cpu_seconds', '–')} | {pc} ({psec:.0f}) | {r['J_final_pass']:.3e} | {r['J_periodic']:.3e} | "
                      f"{r['max_abs_rel_error']:.2e} |")
+    if "oracle" in doc:
+        r = doc["oracle"]
+        lines.append(f"| noise-free, one search from the truth's periodic state (diagnostic) | – | {r['nit']} | "
+                     f"{r['nfev']} | {r['seconds']} | {r['cpu_seconds']} | – | {r['J']:.3e} | – | "
+                     f"{r['max_abs_rel_error']:.2e} |")
+    for key in ("free", "scipy"):
+        if key in doc:
+            ps = [q for q in doc[key]["passes"][1:] if q["elapsed"] <= 620]
+            if ps:
+                q = ps[-1]
+                lines.append(f"| {key}: the passes done within 600 s (+20 s) | {len(ps)} | "
+                             f"{sum(x['nit'] for x in ps)} | {sum(x['nfev'] for x in ps)} | {q['elapsed']} | "
+                             f"{q.get('cpu', '–')} | – | {q['J']:.3e} | – | {q['max_rel_error_vs']:.2e} |")
     se = np.array(doc["ident"]["se_rel_per_unit_noise"]) if "ident" in doc else None
     lines.append("")
     head = "| parameter | start / truth | noise-free rel. error (tg1d) | (scipy) | SE at 1 % noise | spread 1 % | SE at 3 % | spread 3 % | max abs(error)/SE |"
