@@ -19,8 +19,14 @@ estimate stops moving. At the fixed point theta* the initial state is the period
 theta* itself.
 
 Usage:
-    python scripts/twin_adan56.py [--parts free,scipy,ident,noise] [--seeds 3]
-                                  [--levels 0.01,0.03] [--out docs/figures]
+    python scripts/twin_adan56.py [--parts free,scipy,ident,noise,line,oracle,report]
+                                  [--seeds 3] [--levels 0.01,0.03] [--budget 600]
+                                  [--noise-budget 300] [--out docs/figures]
+
+Parts: free (noise-free, tg1d.estimate), scipy (the same with scipy's L-BFGS-B and tg1d's
+gradient), ident (standard errors at the truth), noise (fits at each level and seed, from the
+truth), line (the periodic misfit along the start-truth segment), oracle (a diagnostic: one
+search from the truth's periodic state, no restarts), report (print the tables of the JSON).
 
 Writes OUT/twin_adan56.json (merged with an existing one, part by part) and OUT/twin_adan56.png;
 docs/twin-adan56.md reports a run.
