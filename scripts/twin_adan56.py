@@ -283,6 +283,9 @@ def main() -> int:
                     help="seconds after which a fit starts no new pass (the issue's 10 minutes)")
     ap.add_argument("--noise-budget", type=float, default=300.0,
                     help="the same for each noisy fit (which starts at the truth)")
+    ap.add_argument("--oracle-level", type=float, default=0.0,
+                    help="oracle part: noise level (0: noise-free, from the start; else from the truth)")
+    ap.add_argument("--oracle-seed", type=int, default=100)
     a = ap.parse_args()
     parts = a.parts.split(",")
     out = Path(a.out)
@@ -379,7 +382,11 @@ def main() -> int:
         # truth's own periodic state (unknown in practice), no restarts: what the L-BFGS alone
         # achieves on the 41 parameters in the budget, without the restarts' lost memory
         t1, c1 = time.perf_counter(), time.process_time()
-        p = one_cycle(base, theta0, names, state_t)
+        o_obs, o_start, o_key = obs0, theta0, "oracle"
+        if a.oracle_level > 0:
+            o_obs = make_data(twin, a.oracle_level, a.oracle_seed)[0]
+            o_start, o_key = true, f"oracle_noise_{a.oracle_level}_{a.oracle_seed}"
+        p = one_cycle(base, o_start, names, state_t)
         hist = []
 
         def cb(info):
@@ -389,10 +396,10 @@ def main() -> int:
             if time.perf_counter() - t1 > a.budget:
                 raise StopIteration
 
-        res = tg1d.estimate(p, obs0, params={n: (x, y) for n, x, y in zip(names, lo, hi)},
+        res = tg1d.estimate(p, o_obs, params={n: (x, y) for n, x, y in zip(names, lo, hi)},
                             max_iter=MAX_ITER, progress=True, callback=cb)
         th = np.array([float(res.params[n]) for n in names])
-        doc["oracle"] = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+        doc[o_key] = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
                                 "termination": res.termination, "J": float(res.fun),
                                 "seconds": round(time.perf_counter() - t1, 1),
                                 "cpu_seconds": round(time.process_time() - c1, 1),
@@ -485,6 +492,14 @@ def report(doc):
                 lines.append(f"{key}: |error| < 1e-3 for {int(np.sum(e < 1e-3))} of 41; "
                              f"largest |error| over the SE <= 1 % set {e[det].max():.1e}, "
                              f"over the SE <= 5 % set {e[se <= 5.0].max():.1e}")
+        for key in sorted(k for k in doc if k.startswith("oracle_noise_")):
+            r = doc[key]
+            level = float(key.split("_")[2])
+            z = np.array(r["rel_error"]) / (se * level)
+            sel = [i for i in order if se[i] <= 5.0]
+            lines.append(f"{key} ({r['nit']} iterations, {r['nfev']} evaluations, {r['seconds']} s, "
+                         f"J = {r['J']:.4g}, {r['termination']}): error / SE for the SE <= 5 % set: "
+                         + ", ".join(f"{names[i]} {z[i]:+.2f}" for i in sel))
     if "line" in doc:
         lines.append("")
         lines.append("J (periodic) along start -> truth: " + ", ".join(
