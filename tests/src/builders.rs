@@ -3,6 +3,7 @@
 
 use crate::Rng;
 use tg1d_core::model::{Series, Vessel};
+use tg1d_core::network::NetProblem;
 use tg1d_core::observe::Observations;
 use tg1d_core::Mesh;
 
@@ -80,4 +81,19 @@ pub fn obs_on(z0: f64, z1: f64, t_end: f64, seed: u64, pressure: bool) -> Observ
     } else {
         o
     }
+}
+
+/// Observation sets on every vessel of `p` ([`obs_on`] over the whole vessel; pressure on the
+/// first).
+pub fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
+    let t_end = p.dt * p.n_steps as f64;
+    (0..p.network.len())
+        .map(|v| {
+            let z = p.network.vessel(v).mesh.z();
+            (
+                v,
+                obs_on(z[0], z[z.len() - 1], t_end, 11 + v as u64, v == 0),
+            )
+        })
+        .collect()
 }

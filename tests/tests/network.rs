@@ -15,7 +15,7 @@ use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, NetworkSpec};
 use tg1d_core::observe::Observations;
 use tg1d_core::{Mesh, Tg1dError};
-use tg1d_tests::builders::{obs_on, pulse, series, tapered, PEXT};
+use tg1d_tests::builders::{net_obs, obs_on, pulse, series, tapered, PEXT};
 use tg1d_tests::perturb::{
     net_direction as direction, net_dot as dot, net_perturbed as perturbed, refs, taylor_rates,
 };
@@ -398,20 +398,6 @@ fn a_tube_cut_by_a_junction_converges_to_the_uncut_tube() {
     for o in &orders {
         assert!(*o > 0.8, "the cut does not converge: {diffs:?}");
     }
-}
-
-/// Observation sets on every vessel (pressure on the first).
-fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
-    let t_end = p.dt * p.n_steps as f64;
-    (0..p.network.len())
-        .map(|v| {
-            let z = p.network.vessel(v).mesh.z();
-            (
-                v,
-                obs_on(z[0], z[z.len() - 1], t_end, 11 + v as u64, v == 0),
-            )
-        })
-        .collect()
 }
 
 #[test]

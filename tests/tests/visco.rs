@@ -16,7 +16,7 @@ use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network};
 use tg1d_core::params::{NetParam, NetParamSet};
 use tg1d_core::Mesh;
-use tg1d_tests::builders::{obs_on, pulse, series, tapered, PEXT};
+use tg1d_tests::builders::{net_obs, obs_on, pulse, series, tapered, PEXT};
 use tg1d_tests::perturb::{
     net_direction as direction, net_dot, net_perturbed, perturbed, refs, taylor_rates,
 };
@@ -88,19 +88,6 @@ fn single(gamma: f64) -> Problem {
     let inflow = Condition::Flux(series(t_end, |t| 15.0 * pulse(t, 0.5 * t_end)));
     let wk = Condition::Windkessel(Windkessel::new(1500.0, 3e-5, 2.0e4, PEXT).unwrap());
     Problem::new(v, inflow, wk, DT, 300, None).unwrap()
-}
-
-fn net_obs(p: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observations)> {
-    let t_end = p.dt * p.n_steps as f64;
-    (0..p.network.len())
-        .map(|v| {
-            let z = p.network.vessel(v).mesh.z();
-            (
-                v,
-                obs_on(z[0], z[z.len() - 1], t_end, 11 + v as u64, v == 0),
-            )
-        })
-        .collect()
 }
 
 #[test]
