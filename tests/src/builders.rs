@@ -97,3 +97,42 @@ pub fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
         })
         .collect()
 }
+
+/// `truth`'s own model values at the sites and instants of `template`: per set, the areas and
+/// the fluxes (the forward sweep of a gradient run, the values the misfit compares with).
+pub fn model_values(
+    truth: &NetProblem,
+    template: &[(usize, Observations)],
+) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let o: Vec<(usize, &Observations)> = template.iter().map(|(v, o)| (*v, o)).collect();
+    let mut run = tg1d_core::adjoint::GradientRun::new_network(truth, &o, None).unwrap();
+    run.forward().unwrap();
+    run.model_values_all()
+        .into_iter()
+        .map(|(a, q)| (a.to_vec(), q.to_vec()))
+        .collect()
+}
+
+/// Noise-free twin data: `template`'s sites and instants with `truth`'s fluxes as data (weight
+/// 1, no area).
+pub fn flux_data(
+    truth: &NetProblem,
+    template: &[(usize, Observations)],
+) -> Vec<(usize, Observations)> {
+    template
+        .iter()
+        .zip(model_values(truth, template))
+        .map(|((v, t), (_, mq))| {
+            let m = mq.len();
+            let o = Observations::new(
+                t.z.clone(),
+                t.t.clone(),
+                vec![f64::NAN; m],
+                mq,
+                vec![1.0],
+                vec![1.0],
+            );
+            (*v, o.unwrap())
+        })
+        .collect()
+}

@@ -15,7 +15,7 @@ use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network, NetworkSpec};
 use tg1d_core::observe::Observations;
 use tg1d_core::{Mesh, Tg1dError};
-use tg1d_tests::builders::{net_obs, obs_on, pulse, series, tapered, PEXT};
+use tg1d_tests::builders::{flux_data, net_obs, obs_on, pulse, series, tapered, PEXT};
 use tg1d_tests::perturb::{
     net_direction as direction, net_dot as dot, net_perturbed as perturbed, refs, taylor_rates,
 };
@@ -972,7 +972,6 @@ fn junction_newton_converges_when_pext_dwarfs_the_stiffness() {
 
 #[test]
 fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
-    use tg1d_core::adjoint::GradientRun;
     use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
     let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 400, false);
     let net = &p.network;
@@ -985,30 +984,7 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
     let truth_x = [1.15, 0.9, 0.45];
     let truth = set.apply(&p, &truth_x).unwrap();
     // flux at four sections of every vessel, every 20 steps: the truth's own model values
-    let template = net_obs(&p);
-    let data: Vec<(usize, Observations)> = {
-        let o = refs(&template);
-        let mut run = GradientRun::new_network(&truth, &o, None).unwrap();
-        run.forward().unwrap();
-        template
-            .iter()
-            .zip(run.model_values_all())
-            .map(|((v, t), (_, mq))| {
-                (
-                    *v,
-                    Observations::new(
-                        t.z.clone(),
-                        t.t.clone(),
-                        vec![f64::NAN; mq.len()],
-                        mq.to_vec(),
-                        vec![1.0],
-                        vec![1.0],
-                    )
-                    .unwrap(),
-                )
-            })
-            .collect()
-    };
+    let data = flux_data(&truth, &net_obs(&p));
     let o = refs(&data);
     let bounds: Vec<NetBounds> = params
         .iter()
@@ -1045,26 +1021,7 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
 
 /// Flux at four sections of every vessel, every 20 steps: `truth`'s own model values.
 fn twin_data(truth: &NetProblem) -> Vec<(usize, Observations)> {
-    use tg1d_core::adjoint::GradientRun;
-    let template = net_obs(truth);
-    let o = refs(&template);
-    let mut run = GradientRun::new_network(truth, &o, None).unwrap();
-    run.forward().unwrap();
-    template
-        .iter()
-        .zip(run.model_values_all())
-        .map(|((v, t), (_, mq))| {
-            let obs = Observations::new(
-                t.z.clone(),
-                t.t.clone(),
-                vec![f64::NAN; mq.len()],
-                mq.to_vec(),
-                vec![1.0],
-                vec![1.0],
-            );
-            (*v, obs.unwrap())
-        })
-        .collect()
+    flux_data(truth, &net_obs(truth))
 }
 
 #[test]

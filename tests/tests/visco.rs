@@ -15,8 +15,9 @@ use tg1d_core::forward::net::simulate_network;
 use tg1d_core::model::{Condition, Problem, Series, Vessel, Windkessel};
 use tg1d_core::network::{Junction, JunctionPressure, NetProblem, Network};
 use tg1d_core::params::{NetParam, NetParamSet};
+use tg1d_core::wall_law::psi;
 use tg1d_core::Mesh;
-use tg1d_tests::builders::{net_obs, obs_on, pulse, series, tapered, PEXT};
+use tg1d_tests::builders::{model_values, net_obs, obs_on, pulse, series, tapered, PEXT};
 use tg1d_tests::perturb::{
     net_direction as direction, net_dot, net_perturbed, perturbed, refs, taylor_rates,
 };
@@ -377,7 +378,6 @@ fn a_harmonic_wave_is_damped_and_carried_as_the_linear_dispersion_relation_says(
 /// `truth`'s own model values (sites at nodes and instants at steps, so that the pressure of
 /// the interpolated state is the interpolated nodal pressure).
 fn two_site_data(truth: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observations)> {
-    use tg1d_core::adjoint::GradientRun;
     use tg1d_core::observe::Observations;
     let ts: Vec<f64> = (1..=truth.n_steps / 20)
         .map(|k| (20 * k) as f64 * truth.dt)
@@ -402,24 +402,22 @@ fn two_site_data(truth: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observat
             )
         })
         .collect();
-    let mut run = GradientRun::new_network(truth, &refs(&template), None).unwrap();
-    run.forward().unwrap();
     template
         .iter()
-        .zip(run.model_values_all())
+        .zip(model_values(truth, &template))
         .map(|((v, t), (ma, mq))| {
             // the nodal pressure of the site's node (wall law, docs/model.md §1)
             let ves = truth.network.vessel(*v);
             let i = ves.mesh.n_nodes() / 2;
             let p = ma
                 .iter()
-                .map(|a| ves.pext + ves.beta0[i] * ((a / ves.a0[i]).powf(ves.beta1) - 1.0))
+                .map(|a| ves.pext + psi(*a, ves.a0[i], ves.beta0[i], ves.beta1))
                 .collect();
             let o = Observations::new(
                 t.z.clone(),
                 t.t.clone(),
                 vec![f64::NAN; mq.len()],
-                mq.to_vec(),
+                mq,
                 vec![1.0],
                 vec![1.0],
             )
