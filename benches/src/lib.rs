@@ -31,16 +31,11 @@ pub fn spec7(truth: &TruthData) -> (Problem, Observations) {
 pub fn tube(n: usize, n_steps: usize) -> Problem {
     let mesh = Mesh::uniform(0.0, 4.0, n).expect("mesh");
     let a0 = vec![std::f64::consts::PI * 0.25; n + 1];
-    let v = Vessel::with_beta(
-        mesh,
-        a0,
-        BETA_TRUE,
-        1.0,
-        8.0 * std::f64::consts::PI * 0.03,
-        1.0,
-        0.0,
-    )
-    .expect("vessel");
+    let v = Vessel::builder(mesh, a0)
+        .beta(BETA_TRUE)
+        .friction(8.0 * std::f64::consts::PI * 0.03)
+        .build()
+        .expect("vessel");
     let h = 4.0 / n as f64;
     let dt = 0.2 * h / 400.0;
     let t_end = dt * n_steps as f64;
@@ -60,11 +55,11 @@ pub fn tube(n: usize, n_steps: usize) -> Problem {
 
 /// Observations at 5 sections, every 10th step, of a problem (data = zeros: only the cost matters).
 pub fn tube_obs(p: &Problem) -> Observations {
-    let z = p.vessel.mesh().z();
+    let z = p.vessel().mesh().z();
     let (z0, z1) = (z[0], z[z.len() - 1]);
     let zs: Vec<f64> = (0..5).map(|j| z0 + (z1 - z0) * j as f64 / 4.0).collect();
-    let ts: Vec<f64> = (0..=p.n_steps / 10)
-        .map(|k| (10 * k) as f64 * p.dt)
+    let ts: Vec<f64> = (0..=p.n_steps() / 10)
+        .map(|k| (10 * k) as f64 * p.dt())
         .collect();
     let n = zs.len() * ts.len();
     Observations::new(zs, ts, vec![0.785; n], vec![0.0; n], vec![1.0], vec![0.1]).expect("obs")
@@ -82,17 +77,13 @@ pub const NET_DT: f64 = 2e-5;
 pub fn net_vessel(len: f64, n_el: usize, r: f64, b0: f64) -> Vessel {
     let a0 = std::f64::consts::PI * r * r;
     let kr = 22.0 * std::f64::consts::PI * 0.04 / 1.06;
-    Vessel::new(
-        Mesh::uniform(0.0, len, n_el).unwrap(),
-        vec![a0; n_el + 1],
-        vec![b0; n_el + 1],
-        0.5,
-        1.0,
-        kr,
-        1.06,
-        94666.67,
-    )
-    .unwrap()
+    Vessel::builder(Mesh::uniform(0.0, len, n_el).unwrap(), vec![a0; n_el + 1])
+        .beta0(vec![b0; n_el + 1])
+        .friction(kr)
+        .density(1.06)
+        .external_pressure(94666.67)
+        .build()
+        .unwrap()
 }
 
 pub fn net_inflow(n_steps: usize) -> Condition {
@@ -209,11 +200,11 @@ pub fn net_single_dt(n_el: usize, n_steps: usize, dt: f64) -> NetProblem {
 
 /// Flux at three sections of vessel 0, every 20th step.
 pub fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
-    let z = p.network.vessel(0).mesh().z();
+    let z = p.network().vessel(0).mesh().z();
     let l = z[z.len() - 1];
     let zs = vec![0.25 * l, 0.5 * l, 0.75 * l];
-    let ts: Vec<f64> = (0..=p.n_steps / 20)
-        .map(|k| (20 * k) as f64 * p.dt)
+    let ts: Vec<f64> = (0..=p.n_steps() / 20)
+        .map(|k| (20 * k) as f64 * p.dt())
         .collect();
     let m = zs.len() * ts.len();
     vec![(
@@ -232,20 +223,20 @@ pub fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
 
 /// Node-steps of a run (nodes of every vessel times steps).
 pub fn net_node_steps(p: &NetProblem) -> f64 {
-    let n: usize = (0..p.network.len())
-        .map(|v| p.network.vessel(v).mesh().n_nodes())
+    let n: usize = (0..p.network().len())
+        .map(|v| p.network().vessel(v).mesh().n_nodes())
         .sum();
-    (n * p.n_steps) as f64
+    (n * p.n_steps()) as f64
 }
 
 /// `p` with a visco-elastic wall of coefficient `gamma` (g/s) at every node of every vessel
 /// (docs/model.md §14).
 pub fn with_viscous_walls(p: &NetProblem, gamma: f64) -> NetProblem {
-    let mut spec = p.network.spec().clone();
+    let mut spec = p.network().spec().clone();
     for (_, v) in spec.vessels.iter_mut() {
         let n = v.mesh().n_nodes();
         *v = v.clone().with_wall_viscosity(vec![gamma; n]).unwrap();
     }
     let net = tg1d_core::network::Network::try_from(spec).unwrap();
-    NetProblem::new(net, p.dt, p.n_steps, None).unwrap()
+    NetProblem::new(net, p.dt(), p.n_steps(), None).unwrap()
 }

@@ -32,17 +32,14 @@ pub fn tapered(
         .iter()
         .map(|&z| (b0.0 + (b0.1 - b0.0) * z / len) * (1.0 + 0.05 * (3.0 * z).sin()))
         .collect();
-    Vessel::new(
-        Mesh::from_nodes(z).unwrap(),
-        a,
-        b,
-        beta1,
-        1.05,
-        0.8,
-        1.0,
-        pext,
-    )
-    .unwrap()
+    Vessel::builder(Mesh::from_nodes(z).unwrap(), a)
+        .beta0(b)
+        .beta1(beta1)
+        .alpha(1.05)
+        .friction(0.8)
+        .external_pressure(pext)
+        .build()
+        .unwrap()
 }
 
 pub fn series(t_end: f64, f: impl Fn(f64) -> f64) -> Series {
@@ -87,10 +84,10 @@ pub fn obs_on(z0: f64, z1: f64, t_end: f64, seed: u64, pressure: bool) -> Observ
 /// Observation sets on every vessel of `p` ([`obs_on`] over the whole vessel; pressure on the
 /// first).
 pub fn net_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
-    let t_end = p.dt * p.n_steps as f64;
-    (0..p.network.len())
+    let t_end = p.dt() * p.n_steps() as f64;
+    (0..p.network().len())
         .map(|v| {
-            let z = p.network.vessel(v).mesh().z();
+            let z = p.network().vessel(v).mesh().z();
             (
                 v,
                 obs_on(z[0], z[z.len() - 1], t_end, 11 + v as u64, v == 0),

@@ -79,7 +79,14 @@ pub fn small_problem_dt(beta1: f64, ends: Ends, n_steps: usize, n_el: usize, dt:
         .zip(&a0)
         .map(|(&z, &a)| 2.0 * a * 2.0e5 * (1.0 + 0.3 * z / 2.0))
         .collect();
-    let vessel = Vessel::new(mesh, a0.clone(), b0.clone(), beta1, 1.05, 0.8, 1.0, 50.0).unwrap();
+    let vessel = Vessel::builder(mesh, a0.clone())
+        .beta0(b0.clone())
+        .beta1(beta1)
+        .alpha(1.05)
+        .friction(0.8)
+        .external_pressure(50.0)
+        .build()
+        .unwrap();
     let t_end = dt * n_steps as f64;
     let ts: Vec<f64> = (0..=60).map(|k| k as f64 * t_end / 60.0 * 1.0001).collect();
     let pulse = |t: f64| {
@@ -125,7 +132,7 @@ pub fn small_problem_dt(beta1: f64, ends: Ends, n_steps: usize, n_el: usize, dt:
 /// a perturbed run of the same problem (so residuals are not zero).
 pub fn small_observations(problem: &Problem) -> Observations {
     let zs = vec![0.03, 0.5, 1.0, 1.37, 1.9, 2.0];
-    let t_end = problem.dt * problem.n_steps as f64;
+    let t_end = problem.dt() * problem.n_steps() as f64;
     let ts: Vec<f64> = (0..12)
         // (off the steps by 1e-6, less for very short runs: the last instant stays inside)
         .map(|k| k as f64 * t_end / 11.0 * 0.999 + 1e-6f64.min(9e-4 * t_end))

@@ -14,34 +14,32 @@ pub fn moved_vessel(v: &Vessel, d: &InputVector, eps: f64) -> Vessel {
     let mv = |x: &[f64], dx: &[f64]| -> Vec<f64> {
         x.iter().zip(dx).map(|(a, b)| a + eps * b).collect()
     };
-    Vessel::new(
-        v.mesh().clone(),
-        mv(v.a0(), &d.a0),
-        mv(v.beta0(), &d.beta0),
-        v.beta1() + eps * d.beta1,
-        v.alpha() + eps * d.alpha,
-        v.kr() + eps * d.kr,
-        v.rho(),
-        v.pext(),
-    )
-    .unwrap()
-    .with_wall_viscosity(mv(v.wall_viscosity(), &d.wall_viscosity))
-    .unwrap()
+    Vessel::builder(v.mesh().clone(), mv(v.a0(), &d.a0))
+        .beta0(mv(v.beta0(), &d.beta0))
+        .beta1(v.beta1() + eps * d.beta1)
+        .alpha(v.alpha() + eps * d.alpha)
+        .friction(v.kr() + eps * d.kr)
+        .density(v.rho())
+        .external_pressure(v.pext())
+        .build()
+        .unwrap()
+        .with_wall_viscosity(mv(v.wall_viscosity(), &d.wall_viscosity))
+        .unwrap()
 }
 
 /// `p` moved by `eps d` in every input of a single-vessel problem.
 pub fn perturbed(p: &Problem, d: &InputVector, eps: f64) -> Problem {
-    let mut q = p.clone();
-    q.vessel = moved_vessel(&p.vessel, d, eps);
+    let vessel = moved_vessel(p.vessel(), d, eps);
+    let (mut inlet, mut outlet) = (p.inlet().clone(), p.outlet().clone());
     let bump = |c: &mut Condition, dv: &[f64]| {
         if let Condition::Flux(s) | Condition::Pressure(s) | Condition::Area(s) = c {
             let v = s.v().iter().zip(dv).map(|(x, y)| x + eps * y).collect();
             *s = s.with_values("perturbed boundary data", v).unwrap();
         }
     };
-    bump(&mut q.inlet, &d.inlet);
-    bump(&mut q.outlet, &d.outlet);
-    if let Condition::Windkessel(w) = &mut q.outlet {
+    bump(&mut inlet, &d.inlet);
+    bump(&mut outlet, &d.outlet);
+    if let Condition::Windkessel(w) = &mut outlet {
         w.r1 += eps * d.windkessel[0];
         w.c += eps * d.windkessel[1];
         w.r2 += eps * d.windkessel[2];
@@ -51,38 +49,34 @@ pub fn perturbed(p: &Problem, d: &InputVector, eps: f64) -> Problem {
         a[i] += eps * d.initial_area[i];
         f[i] += eps * d.initial_flux[i];
     }
-    q.initial_area = Some(a);
-    q.initial_flux = Some(f);
-    q
+    Problem::new(vessel, inlet, outlet, p.dt(), p.n_steps(), Some((a, f))).unwrap()
 }
 
 /// `p` moved by `eps d` in every input.
 pub fn net_perturbed(p: &NetProblem, d: &[InputVector], eps: f64) -> NetProblem {
     use tg1d_core::forward::Side;
-    let net = &p.network;
+    let net = &p.network();
     let mut spec = net.spec().clone();
     let add =
         |x: &[f64], y: &[f64]| -> Vec<f64> { x.iter().zip(y).map(|(a, b)| a + eps * b).collect() };
     let mut initial = Vec::new();
     for v in 0..net.len() {
         let (ves, dv) = (net.vessel(v), &d[v]);
-        spec.vessels[v].1 = Vessel::new(
-            ves.mesh().clone(),
-            add(ves.a0(), &dv.a0),
-            add(ves.beta0(), &dv.beta0),
-            ves.beta1() + eps * dv.beta1,
-            ves.alpha() + eps * dv.alpha,
-            ves.kr() + eps * dv.kr,
-            ves.rho(),
-            ves.pext(),
-        )
-        .unwrap()
-        .with_wall_viscosity(if ves.is_viscous() {
-            add(ves.wall_viscosity(), &dv.wall_viscosity)
-        } else {
-            Vec::new()
-        })
-        .unwrap();
+        spec.vessels[v].1 = Vessel::builder(ves.mesh().clone(), add(ves.a0(), &dv.a0))
+            .beta0(add(ves.beta0(), &dv.beta0))
+            .beta1(ves.beta1() + eps * dv.beta1)
+            .alpha(ves.alpha() + eps * dv.alpha)
+            .friction(ves.kr() + eps * dv.kr)
+            .density(ves.rho())
+            .external_pressure(ves.pext())
+            .build()
+            .unwrap()
+            .with_wall_viscosity(if ves.is_viscous() {
+                add(ves.wall_viscosity(), &dv.wall_viscosity)
+            } else {
+                Vec::new()
+            })
+            .unwrap();
         let (a, q) = p.initial_state(v);
         initial.push((add(&a, &dv.initial_area), add(&q, &dv.initial_flux)));
         let name = net.name(v).to_string();
@@ -119,8 +113,8 @@ pub fn net_perturbed(p: &NetProblem, d: &[InputVector], eps: f64) -> NetProblem 
     }
     NetProblem::new(
         Network::try_from(spec).unwrap(),
-        p.dt,
-        p.n_steps,
+        p.dt(),
+        p.n_steps(),
         Some(initial),
     )
     .unwrap()
@@ -140,9 +134,9 @@ pub fn net_dot(g: &[InputVector], d: &[InputVector]) -> f64 {
 /// of a vessel that has one included), with entries scaled to their values.
 pub fn net_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
     let mut rng = Rng::new(seed);
-    let mut d = InputVector::zeros_for_network(&p.network);
+    let mut d = InputVector::zeros_for_network(p.network());
     for (v, dv) in d.iter_mut().enumerate() {
-        let ves = p.network.vessel(v);
+        let ves = p.network().vessel(v);
         let n = ves.a0().len();
         dv.a0 = (0..n).map(|i| 1e-3 * ves.a0()[i] * rng.sym()).collect();
         dv.beta0 = (0..n).map(|i| 1e-3 * ves.beta0()[i] * rng.sym()).collect();
@@ -154,8 +148,8 @@ pub fn net_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
                 .map_or(1.0, |s| s.v().iter().fold(1.0f64, |m, x| m.max(x.abs())))
         };
         let (cs, ce) = (
-            p.network.condition(v, Side::Inlet),
-            p.network.condition(v, Side::Outlet),
+            p.network().condition(v, Side::Inlet),
+            p.network().condition(v, Side::Outlet),
         );
         let (ss, se) = (scale(cs), scale(ce));
         dv.inlet = (0..dv.inlet.len()).map(|_| 1e-3 * ss * rng.sym()).collect();

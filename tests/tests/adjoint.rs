@@ -15,7 +15,7 @@ use tg1d_tests::{small_observations, small_problem, small_problem_dt, small_prob
 fn random_direction(p: &Problem, seed: u64) -> InputVector {
     let mut rng = Rng::new(seed);
     let mut d = InputVector::zeros_for(p);
-    let v = &p.vessel;
+    let v = &p.vessel();
     let n = v.mesh().n_nodes();
     // scale each block like its input so that all contribute
     d.a0 = (0..n).map(|i| 1e-2 * v.a0()[i] * rng.sym()).collect();
@@ -27,12 +27,12 @@ fn random_direction(p: &Problem, seed: u64) -> InputVector {
         c.series()
             .map_or(1.0, |s| s.v().iter().fold(0.0f64, |m, x| m.max(x.abs())))
     };
-    let (si, so) = (scale(&p.inlet), scale(&p.outlet));
+    let (si, so) = (scale(p.inlet()), scale(p.outlet()));
     d.inlet = (0..d.inlet.len()).map(|_| 1e-2 * si * rng.sym()).collect();
     d.outlet = (0..d.outlet.len()).map(|_| 1e-2 * so * rng.sym()).collect();
     d.initial_area = (0..n).map(|i| 1e-3 * v.a0()[i] * rng.sym()).collect();
     d.initial_flux = (0..n).map(|_| 1e-2 * rng.sym()).collect();
-    if let Condition::Windkessel(w) = &p.outlet {
+    if let Condition::Windkessel(w) = &p.outlet() {
         d.windkessel = vec![
             1e-2 * w.r1 * rng.sym(),
             1e-2 * w.c * rng.sym(),
@@ -162,7 +162,7 @@ fn checkpointed_gradient_is_bitwise_the_full_history_one() {
     let obs = small_observations(&p);
     let (m_full, g_full, st_full) = gradient(&p, &obs, None).unwrap();
     assert_eq!(st_full.recomputed_steps, 0);
-    let state = tg1d_core::history::state_bytes(p.vessel.mesh().n_nodes());
+    let state = tg1d_core::history::state_bytes(p.vessel().mesh().n_nodes());
     for slots in [1usize, 2, 3, 7, 40, 299] {
         let budget =
             (slots + 4) * state + 4 * 300 * std::mem::size_of::<tg1d_core::history::Action>();
@@ -192,7 +192,7 @@ fn gradient_does_not_depend_on_how_snapshots_are_written_or_what_the_buffer_held
     use tg1d_core::adjoint::{release_snapshot_buffer, GradientRun};
     let p = small_problem(0.55, Ends::FluxPressure, 300);
     let obs = small_observations(&p);
-    let state = tg1d_core::history::state_bytes(p.vessel.mesh().n_nodes());
+    let state = tg1d_core::history::state_bytes(p.vessel().mesh().n_nodes());
     let budget = 13 * state + 4 * 300 * std::mem::size_of::<tg1d_core::history::Action>();
     let run = |budget: Option<usize>, stream: Option<bool>| {
         let mut r = GradientRun::new(&p, &obs, budget).unwrap();
@@ -241,7 +241,7 @@ fn adjoint_matches_central_differences_on_the_reference_problem() {
     let p = estimation_problem(&truth, 2.2e5).unwrap();
     let obs = observations(&truth, SAMPLINGS[0], None).unwrap();
     let (_, g, _) = gradient(&p, &obs, None).unwrap();
-    let n = p.vessel.mesh().n_nodes();
+    let n = p.vessel().mesh().n_nodes();
     // beta (A0 fixed, beta0 = 2 rho A0 beta)
     let dbeta = Param::Beta.pullback(&p, &g).unwrap()[0];
     let h = 1.0; // beta ~ 2e5: relative step 5e-6
@@ -263,7 +263,7 @@ fn adjoint_matches_central_differences_on_the_reference_problem() {
     let ja = |e: f64| {
         let mut q = p.clone();
         let a0: Vec<f64> = q
-            .vessel
+            .vessel()
             .a0()
             .iter()
             .zip(&dir)

@@ -87,7 +87,7 @@ fn whole_run() -> Vec<Clinical> {
 fn random_direction(p: &Problem, seed: u64) -> InputVector {
     let mut rng = Rng::new(seed);
     let mut d = InputVector::zeros_for(p);
-    let v = &p.vessel;
+    let v = &p.vessel();
     let n = v.mesh().n_nodes();
     d.a0 = (0..n).map(|i| 1e-2 * v.a0()[i] * rng.sym()).collect();
     d.beta0 = (0..n).map(|i| 1e-2 * v.beta0()[i] * rng.sym()).collect();
@@ -95,13 +95,13 @@ fn random_direction(p: &Problem, seed: u64) -> InputVector {
     d.alpha = 1e-2 * rng.sym();
     d.kr = 1e-2 * rng.sym();
     let si = p
-        .inlet
+        .inlet()
         .series()
         .map_or(1.0, |s| s.v().iter().fold(0.0f64, |m, x| m.max(x.abs())));
     d.inlet = (0..d.inlet.len()).map(|_| 1e-2 * si * rng.sym()).collect();
     d.initial_area = (0..n).map(|i| 1e-3 * v.a0()[i] * rng.sym()).collect();
     d.initial_flux = (0..n).map(|_| 1e-2 * rng.sym()).collect();
-    if let Condition::Windkessel(w) = &p.outlet {
+    if let Condition::Windkessel(w) = &p.outlet() {
         d.windkessel = vec![
             1e-2 * w.r1 * rng.sym(),
             1e-2 * w.c * rng.sym(),
@@ -152,17 +152,14 @@ fn tapered(len: f64, n_el: usize, a0: (f64, f64), b0: (f64, f64)) -> Vessel {
         .iter()
         .map(|&z| (b0.0 + (b0.1 - b0.0) * z / len) * (1.0 + 0.05 * (3.0 * z).sin()))
         .collect();
-    Vessel::new(
-        Mesh::from_nodes(z).unwrap(),
-        a,
-        b,
-        0.57,
-        1.05,
-        0.8,
-        1.0,
-        50.0,
-    )
-    .unwrap()
+    Vessel::builder(Mesh::from_nodes(z).unwrap(), a)
+        .beta0(b)
+        .beta1(0.57)
+        .alpha(1.05)
+        .friction(0.8)
+        .external_pressure(50.0)
+        .build()
+        .unwrap()
 }
 
 fn pulse(t: f64, width: f64) -> f64 {
@@ -257,9 +254,9 @@ fn net_sets(items: PerVessel) -> Vec<(usize, Observations)> {
 
 fn net_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
     let mut rng = Rng::new(seed);
-    let mut d = InputVector::zeros_for_network(&p.network);
+    let mut d = InputVector::zeros_for_network(p.network());
     for (v, dv) in d.iter_mut().enumerate() {
-        let ves = p.network.vessel(v);
+        let ves = p.network().vessel(v);
         let n = ves.a0().len();
         dv.a0 = (0..n).map(|i| 1e-3 * ves.a0()[i] * rng.sym()).collect();
         dv.beta0 = (0..n).map(|i| 1e-3 * ves.beta0()[i] * rng.sym()).collect();
@@ -418,17 +415,13 @@ fn physiological(r2: f64) -> Problem {
     let mesh = Mesh::uniform(0.0, 2.0, n_el).unwrap();
     let a0 = vec![4.0; n_el + 1];
     let b0 = vec![4.0e6; n_el + 1];
-    let vessel = Vessel::new(
-        mesh,
-        a0,
-        b0,
-        0.5,
-        1.1,
-        8.0 * std::f64::consts::PI * 0.04,
-        1.05,
-        0.0,
-    )
-    .unwrap();
+    let vessel = Vessel::builder(mesh, a0)
+        .beta0(b0)
+        .alpha(1.1)
+        .friction(8.0 * std::f64::consts::PI * 0.04)
+        .density(1.05)
+        .build()
+        .unwrap();
     let ts: Vec<f64> = (0..=200).map(|k| k as f64 * 0.005).collect();
     let q: Vec<f64> = ts
         .iter()
@@ -453,7 +446,7 @@ fn bias(p: &Problem, sharpness: f64) -> (f64, f64) {
     let (mut hi, mut lo) = (f64::MIN, f64::MAX);
     for (k, &step) in tr.steps.iter().enumerate() {
         if step >= 60_000 {
-            let pk = p.vessel.pressure(&tr.area[k * n..(k + 1) * n])[i];
+            let pk = p.vessel().pressure(&tr.area[k * n..(k + 1) * n])[i];
             hi = hi.max(pk);
             lo = lo.min(pk);
         }

@@ -39,7 +39,7 @@ fn results() -> Vec<Vec<f64>> {
         // (r1, c, r2: three units, each its own scale)
         out.extend(windkessel.into_iter().map(|w| vec![w]));
         out.extend([vec![beta1], vec![alpha], vec![kr]]);
-        let tr = simulate(&p, p.n_steps).expect("simulation runs");
+        let tr = simulate(&p, p.n_steps()).expect("simulation runs");
         out.extend([tr.area, tr.flux]);
     }
     out

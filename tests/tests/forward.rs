@@ -79,17 +79,15 @@ fn stenosed_vessel(
         .zip(&a0)
         .map(|(&z, &a)| 2.0 * RHO * a * BETA * (1.0 + 0.5 * z / l) * (1.0 + 0.4 * stenosis(z)))
         .collect();
-    Vessel::new(
-        Mesh::from_nodes(z).unwrap(),
-        a0,
-        b0,
-        beta1,
-        alpha,
-        kr,
-        RHO,
-        pext,
-    )
-    .unwrap()
+    Vessel::builder(Mesh::from_nodes(z).unwrap(), a0)
+        .beta0(b0)
+        .beta1(beta1)
+        .alpha(alpha)
+        .friction(kr)
+        .density(RHO)
+        .external_pressure(pext)
+        .build()
+        .unwrap()
 }
 
 /// A straight tube on `[0, length]`, uniform mesh, `beta0 = 2 rho A0 beta`, beta1 = 1/2.
@@ -98,7 +96,12 @@ fn tube(length: f64, n_el: usize, beta: f64, kr: f64) -> Vessel {
     let n = mesh.n_nodes();
     let a0 = vec![A_REF; n];
     let b0 = Vessel::beta0_from_beta(&a0, RHO, beta);
-    Vessel::new(mesh, a0, b0, 0.5, 1.0, kr, RHO, 0.0).unwrap()
+    Vessel::builder(mesh, a0)
+        .beta0(b0)
+        .friction(kr)
+        .density(RHO)
+        .build()
+        .unwrap()
 }
 
 /// Wave speed at rest at every node, `c = sqrt(beta0 beta1 / rho)`.
@@ -441,8 +444,8 @@ fn mass_balance_exact_for_interior_rows_and_convergent_at_the_boundary() {
 type Window = (&'static str, fn(usize) -> (usize, usize), usize);
 
 fn sampled_run(p: &Problem, n_samples: usize) -> Trajectory {
-    assert_eq!(p.n_steps % n_samples, 0);
-    simulate(p, p.n_steps / n_samples).unwrap()
+    assert_eq!(p.n_steps() % n_samples, 0);
+    simulate(p, p.n_steps() / n_samples).unwrap()
 }
 
 /// Largest difference between a run on N elements and one on 2N, injected onto the coarse
@@ -495,7 +498,7 @@ fn convergence(
                 self_error(
                     &runs[j],
                     &runs[j + 1],
-                    problems[j + 1].vessel.a0(),
+                    problems[j + 1].vessel().a0(),
                     lo,
                     hi,
                     *k_max,
@@ -715,7 +718,7 @@ fn relative_difference_at(
     (p1, t1): &(Problem, Trajectory),
     (p2, t2): &(Problem, Trajectory),
 ) -> (f64, f64) {
-    let (i1, i2) = (node_at(&p1.vessel, z), node_at(&p2.vessel, z));
+    let (i1, i2) = (node_at(p1.vessel(), z), node_at(p2.vessel(), z));
     let (mut d, mut peak) = (0.0f64, 0.0f64);
     for k in 0..t2.t.len() {
         d = d.max((area(t1, k, i1) - area(t2, k, i2)).abs());
@@ -785,8 +788,8 @@ fn peak_time(y: &[f64], dt: f64) -> f64 {
 fn reference_pulse_travels_at_the_wave_speed_and_does_not_reach_the_outlet() {
     let p = reference::truth_problem(&TruthOptions::default()).unwrap();
     let tr = simulate(&p, 1).unwrap();
-    let v = &p.vessel;
-    let dt = p.dt;
+    let v = &p.vessel();
+    let dt = p.dt();
     let c0 = rest_speed(v)[0];
     let sc: Scalars = v.scalars();
     let lambda1 = |i: usize, t: f64| {
@@ -882,7 +885,7 @@ fn reference_front_steepens_into_a_shock_before_the_end_of_the_run() {
         })
         .unwrap();
         let tr = simulate(&p, r).unwrap(); // every 1e-5 s
-        let h = p.vessel.mesh().h()[0];
+        let h = p.vessel().mesh().h()[0];
         let g: Vec<f64> = [0.002, 0.006, 0.0099]
             .iter()
             .map(|&t| {
@@ -1098,13 +1101,11 @@ fn bad_initial_states_are_reported_with_node_and_step() {
         ],
     );
 
-    // the fields of a Problem are public: an initial state set after validation out of its
-    // domain is refused before the run, as an input error naming the field and the node
+    // an initial state out of its domain given to a problem is refused (by `with_initial`), as
+    // an input error naming the field and the node; one the state checks refuse, by the run
     let base = Problem::new(v.clone(), nr(), nr(), dt, 10, None).unwrap();
     let with = |a: Vec<f64>, q: Vec<f64>| {
-        let mut p = base.clone();
-        p.initial_area = Some(a);
-        p.initial_flux = Some(q);
+        let p = base.clone().with_initial(Some((a, q)))?;
         simulate(&p, 1)
     };
     for (node, val, name) in [
@@ -1348,7 +1349,12 @@ fn cfl_suggested_dt_passes_on_a_non_uniform_mesh() {
     let n = mesh.n_nodes();
     let a0 = vec![A_REF; n];
     let b0 = Vessel::beta0_from_beta(&a0, RHO, BETA);
-    let v = Vessel::new(mesh, a0, b0, 0.5, 1.0, KR, RHO, 0.0).unwrap();
+    let v = Vessel::builder(mesh, a0)
+        .beta0(b0)
+        .friction(KR)
+        .density(RHO)
+        .build()
+        .unwrap();
     let c = rest_speed(&v)[0];
     let make = |dt: f64| {
         Problem::new(
@@ -1583,7 +1589,14 @@ fn bad_meshes_vessels_and_problems_are_input_errors() {
     let b0 = Vessel::beta0_from_beta(&a0, RHO, BETA);
     let vessel =
         |a0: Vec<f64>, b0: Vec<f64>, beta1: f64, alpha: f64, kr: f64, rho: f64, pext: f64| {
-            Vessel::new(mesh.clone(), a0, b0, beta1, alpha, kr, rho, pext)
+            Vessel::builder(mesh.clone(), a0)
+                .beta0(b0)
+                .beta1(beta1)
+                .alpha(alpha)
+                .friction(kr)
+                .density(rho)
+                .external_pressure(pext)
+                .build()
         };
     let e = error_of(vessel(vec![A_REF; 10], b0.clone(), 0.5, 1.0, KR, RHO, 0.0));
     input(&e);

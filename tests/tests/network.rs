@@ -139,8 +139,8 @@ fn a_tapered_network_at_rest_stays_at_rest() {
             let p = network(topo, pr, 0.5, 300, true);
             let tr = simulate_network(&p, 300).unwrap();
             let mut worst = (0.0f64, 0.0f64);
-            for v in 0..p.network.len() {
-                let a0 = &p.network.vessel(v).a0();
+            for v in 0..p.network().len() {
+                let a0 = &p.network().vessel(v).a0();
                 let n = a0.len();
                 let last = tr.t.len() - 1;
                 let a = &tr.area[v][last * n..];
@@ -191,7 +191,7 @@ fn junction_imbalance(
 /// the network's volume (trapezoid) against the time integral (trapezoid) of its boundary fluxes.
 fn junction_and_volume_balance(p: &NetProblem) -> (f64, f64) {
     let tr = simulate_network(p, 1).unwrap();
-    let net = &p.network;
+    let net = &p.network();
     let nk = tr.t.len();
     let mut worst: f64 = 0.0;
     for j in 0..net.junctions().len() {
@@ -221,8 +221,8 @@ fn junction_and_volume_balance(p: &NetProblem) -> (f64, f64) {
         };
         for k in 0..nk - 1 {
             let (q0, q1) = (tr.flux[v][k * n + i], tr.flux[v][(k + 1) * n + i]);
-            through += s * 0.5 * p.dt * (q0 + q1);
-            moved += 0.5 * p.dt * (q0.abs() + q1.abs());
+            through += s * 0.5 * p.dt() * (q0 + q1);
+            moved += 0.5 * p.dt() * (q0.abs() + q1.abs());
         }
     }
     (worst, (volume(nk - 1) - volume(0) - through) / moved)
@@ -265,14 +265,15 @@ fn the_order_of_the_listing_changes_nothing() {
         let p = network(Topo::Trif, pr, 0.55, 400, false);
         let tr = simulate_network(&p, 50).unwrap();
         // vessels reversed, children listed in another order, conditions reversed
-        let mut spec: NetworkSpec = p.network.spec().clone();
+        let mut spec: NetworkSpec = p.network().spec().clone();
         spec.vessels.reverse();
         spec.junctions[0].children = vec!["c3".into(), "c1".into(), "c2".into()];
         spec.outlets.reverse();
-        let p2 = NetProblem::new(Network::try_from(spec).unwrap(), p.dt, p.n_steps, None).unwrap();
+        let p2 =
+            NetProblem::new(Network::try_from(spec).unwrap(), p.dt(), p.n_steps(), None).unwrap();
         let tr2 = simulate_network(&p2, 50).unwrap();
-        for (v, name) in p.network.names().enumerate() {
-            let v2 = p2.network.index(name).unwrap();
+        for (v, name) in p.network().names().enumerate() {
+            let v2 = p2.network().index(name).unwrap();
             let (da, dq) = (
                 max_rel(&tr2.area[v2], &tr.area[v]),
                 max_rel(&tr2.flux[v2], &tr.flux[v]),
@@ -336,16 +337,13 @@ fn tube(n: usize, cut: bool) -> NetProblem {
     let dt = 2e-5 * 40.0 / n as f64;
     let n_steps = (0.006 / dt).round() as usize;
     let vessel = |start: f64, len: f64, n_el: usize| {
-        Vessel::new(
+        Vessel::builder(
             Mesh::uniform(start, len, n_el).unwrap(),
             vec![0.7; n_el + 1],
-            vec![3.5e5; n_el + 1],
-            0.5,
-            1.0,
-            0.8,
-            1.0,
-            0.0,
         )
+        .beta0(vec![3.5e5; n_el + 1])
+        .friction(0.8)
+        .build()
         .unwrap()
     };
     let t_end = dt * n_steps as f64;
@@ -455,7 +453,7 @@ fn a_junction_that_cannot_converge_is_a_typed_error_naming_it() {
     // an inflow far beyond what the vessels carry: the flow turns supercritical at the
     // junction or in a vessel; either way a typed error naming the place, never a panic
     let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 400, false);
-    let mut spec = p.network.spec().clone();
+    let mut spec = p.network().spec().clone();
     let t_end = DT * 400.0;
     spec.inlets[0].1 = Condition::Flux(series(t_end, |t| 4e3 * pulse(t, 0.5 * t_end)));
     let p2 = NetProblem::new(Network::try_from(spec).unwrap(), DT, 400, None).unwrap();
@@ -577,7 +575,7 @@ use tg1d_core::optim::batch::NetBatchItem;
 use tg1d_core::params::{NetParam, NetParamSet, Param};
 
 fn param_set(p: &NetProblem) -> NetParamSet {
-    let net = &p.network;
+    let net = &p.network();
     let named = |n: &str| NetParam::parse(net, n).unwrap();
     let params = vec![
         named("p.beta0"),
@@ -655,7 +653,7 @@ fn network_parameter_gradients_match_central_differences() {
         let rel = (fd - pb[j]).abs() / fd.abs().max(pb[j].abs());
         println!(
             "theta[{j}] ({}): adjoint {:+.9e}, central differences {fd:+.9e}, rel {rel:.1e}",
-            set.names(&p.network)[k],
+            set.names(p.network())[k],
             pb[j]
         );
         assert!(rel <= 1e-6, "theta[{j}]: {} vs {fd}", pb[j]);
@@ -665,7 +663,7 @@ fn network_parameter_gradients_match_central_differences() {
 #[test]
 fn network_parameter_names_are_checked() {
     let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 10, false);
-    let net = &p.network;
+    let net = &p.network();
     for (name, words) in [
         ("beta0", vec!["<vessel>.<name>"]),
         ("x.beta0", vec!["'x' is no vessel"]),
@@ -713,17 +711,13 @@ fn boileau_bifurcation(n_steps: usize) -> NetProblem {
     let vessel = |len: f64, r: f64, b0: f64| {
         let n = (len / 0.1).round() as usize;
         let a0 = std::f64::consts::PI * r * r;
-        Vessel::new(
-            Mesh::uniform(0.0, len, n).unwrap(),
-            vec![a0; n + 1],
-            vec![b0; n + 1],
-            0.5,
-            1.0,
-            kr,
-            1.06,
-            pd,
-        )
-        .unwrap()
+        Vessel::builder(Mesh::uniform(0.0, len, n).unwrap(), vec![a0; n + 1])
+            .beta0(vec![b0; n + 1])
+            .friction(kr)
+            .density(1.06)
+            .external_pressure(pd)
+            .build()
+            .unwrap()
     };
     let dt = 5e-5;
     let t_end = dt * n_steps as f64;
@@ -753,7 +747,7 @@ fn boileau_bifurcation(n_steps: usize) -> NetProblem {
 fn boileau_bifurcation_gradient_matches_central_differences_to_8_digits() {
     // 60 ms: the pulse reaches the Windkessels (17 cm at about 6 m/s) and comes back
     let p = boileau_bifurcation(1200);
-    let t_end = p.dt * p.n_steps as f64;
+    let t_end = p.dt() * p.n_steps() as f64;
     // flux at the aorta's midpoint and the iliacs' midpoints, pressure at the junction
     let ts: Vec<f64> = (1..=60).map(|k| t_end * k as f64 / 60.0).collect();
     let nt = ts.len();
@@ -779,7 +773,7 @@ fn boileau_bifurcation_gradient_matches_central_differences_to_8_digits() {
         (2, mk(4.25, 9.0, None)),
     ];
     let o = refs(&obs);
-    let net = &p.network;
+    let net = &p.network();
     let f = |label: &str, m: &[&str]| NetParam::factor(net, label, m).unwrap();
     let params = vec![
         f("aorta stiffness", &["aorta.beta0"]),
@@ -876,7 +870,7 @@ fn junction_newton_converges_when_pext_dwarfs_the_stiffness() {
 fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
     use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
     let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 400, false);
-    let net = &p.network;
+    let net = &p.network();
     let params = vec![
         NetParam::factor(net, "parent stiffness", &["p.beta0"]).unwrap(),
         NetParam::factor(net, "children stiffness", &["c1.beta0", "c2.beta0"]).unwrap(),
@@ -936,7 +930,7 @@ fn a_network_batch_is_bitwise_the_estimations_one_by_one_whatever_the_threads() 
         .enumerate()
     {
         let p = network(topo, JunctionPressure::Total, 0.5, 300, false);
-        let net = &p.network;
+        let net = &p.network();
         let last = net.name(net.len() - 1).to_string();
         let params = vec![
             NetParam::factor(net, "stiffness", &[&format!("{}.beta0", net.name(0))]).unwrap(),
@@ -1019,20 +1013,20 @@ fn a_network_batch_is_bitwise_the_estimations_one_by_one_whatever_the_threads() 
 fn adan56(n_steps: usize) -> NetProblem {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/openbf/adan56.yaml");
     let p = tg1d_core::openbf::load(&path, None, Some(1)).unwrap();
-    NetProblem::new(p.network, p.dt, n_steps, None).unwrap()
+    p.with_n_steps(n_steps).unwrap()
 }
 
 /// Flux at the midpoint of ten segments (every 10th step), pressure at two.
 fn adan56_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
-    let t_end = p.dt * p.n_steps as f64;
-    let ts: Vec<f64> = (1..=p.n_steps / 10)
-        .map(|k| (10 * k) as f64 * p.dt)
+    let t_end = p.dt() * p.n_steps() as f64;
+    let ts: Vec<f64> = (1..=p.n_steps() / 10)
+        .map(|k| (10 * k) as f64 * p.dt())
         .collect();
     let mut rng = Rng::new(56);
     (0..10)
         .map(|k| {
-            let v = k * 7 % p.network.len();
-            let z = p.network.vessel(v).mesh().z();
+            let v = k * 7 % p.network().len();
+            let z = p.network().vessel(v).mesh().z();
             let zs = vec![0.5 * (z[0] + z[z.len() - 1])];
             let m = ts.len();
             let flux: Vec<f64> = (0..m).map(|_| 2.0 * rng.sym()).collect();
@@ -1060,12 +1054,12 @@ fn adan56_obs(p: &NetProblem) -> Vec<(usize, Observations)> {
 /// A direction in every segment's stiffness field and every outlet's R1, C, R2 (zero elsewhere).
 fn stiffness_and_windkessel_direction(p: &NetProblem, seed: u64) -> Vec<InputVector> {
     let mut rng = Rng::new(seed);
-    let mut d = InputVector::zeros_for_network(&p.network);
+    let mut d = InputVector::zeros_for_network(p.network());
     for (v, dv) in d.iter_mut().enumerate() {
-        let ves = p.network.vessel(v);
+        let ves = p.network().vessel(v);
         dv.beta0 = ves.beta0().iter().map(|b| 1e-2 * b * rng.sym()).collect();
         if let Some(Condition::Windkessel(w)) =
-            p.network.condition(v, tg1d_core::forward::Side::Outlet)
+            p.network().condition(v, tg1d_core::forward::Side::Outlet)
         {
             dv.windkessel = vec![
                 1e-2 * w.r1 * rng.sym(),
@@ -1087,7 +1081,7 @@ fn stiffness_and_windkessel_direction(p: &NetProblem, seed: u64) -> Vec<InputVec
 fn adan56_junctions_conserve_mass_to_round_off() {
     let p = adan56(1500);
     let tr = simulate_network(&p, 10).unwrap();
-    let net = &p.network;
+    let net = &p.network();
     let (mut worst_ac, mut worst_q): (f64, f64) = (0.0, 0.0);
     let mut crossed = 0;
     for j in 0..net.junctions().len() {
@@ -1206,12 +1200,12 @@ fn network_gauss_newton_matrix_matches_central_differences_of_the_model_values()
     let t_end = DT * 400.0;
     let obs: Vec<(usize, Observations)> = (0..3)
         .map(|v| {
-            let z = p.network.vessel(v).mesh().z();
+            let z = p.network().vessel(v).mesh().z();
             (v, obs_on(z[0], z[z.len() - 1], t_end, 30 + v as u64, false))
         })
         .collect();
     let o = refs(&obs);
-    let net = &p.network;
+    let net = &p.network();
     let params = vec![
         NetParam::factor(net, "children stiffness", &["c1.beta0", "c2.beta0"]).unwrap(),
         NetParam::parse(net, "c1.r1").unwrap(),
@@ -1281,13 +1275,13 @@ fn network_gauss_newton_matrix_matches_central_differences_of_the_model_values()
 #[test]
 fn parameters_the_data_cannot_see_have_null_directions_and_infinite_standard_errors() {
     let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 60, false);
-    let z = p.network.vessel(0).mesh().z();
+    let z = p.network().vessel(0).mesh().z();
     let obs = [(
         0usize,
         obs_on(z[0], 0.3 * z[z.len() - 1], DT * 60.0, 8, false),
     )];
     let o = refs(&obs);
-    let net = &p.network;
+    let net = &p.network();
     let params = vec![
         NetParam::parse(net, "p.friction").unwrap(),
         NetParam::parse(net, "c1.r1").unwrap(),

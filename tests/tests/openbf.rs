@@ -32,7 +32,7 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
 fn junction_kinds(p: &NetProblem) -> (usize, Vec<(usize, usize)>) {
     let mut total = 0;
     let mut stat = Vec::new();
-    for j in p.network.junctions() {
+    for j in p.network().junctions() {
         match j.pressure {
             JunctionPressure::Total => {
                 assert_eq!(
@@ -51,12 +51,12 @@ fn junction_kinds(p: &NetProblem) -> (usize, Vec<(usize, usize)>) {
 }
 
 fn outlet<'a>(p: &'a NetProblem, name: &str) -> &'a Condition {
-    let spec = p.network.spec();
+    let spec = p.network().spec();
     &spec.outlets.iter().find(|(n, _)| n == name).unwrap().1
 }
 
 fn inlet_mean(p: &NetProblem, name: &str) -> f64 {
-    let spec = p.network.spec();
+    let spec = p.network().spec();
     let Condition::Flux(s) = &spec.inlets.iter().find(|(n, _)| n == name).unwrap().1 else {
         panic!("not a flux inlet")
     };
@@ -71,7 +71,7 @@ fn inlet_mean(p: &NetProblem, name: &str) -> f64 {
 fn adan56_loads_with_its_graph_and_units() {
     let m = load_model(&file("adan56.yaml"), None, Some(1)).unwrap();
     let p = &m.problem;
-    let net = &p.network;
+    let net = &p.network();
     assert_eq!(net.len(), 77);
     assert_eq!(net.spec().inlets.len(), 1);
     assert_eq!(net.spec().outlets.len(), 31);
@@ -79,8 +79,8 @@ fn adan56_loads_with_its_graph_and_units() {
     assert_eq!(total, 16);
     assert_eq!(stat, vec![(1, 2); 30]);
     assert_eq!(m.period, 1.0);
-    assert_eq!(m.steps_per_cycle, p.n_steps);
-    assert!(close(p.dt * m.steps_per_cycle as f64, 1.0, 1e-12));
+    assert_eq!(m.steps_per_cycle, p.n_steps());
+    assert!(close(p.dt() * m.steps_per_cycle as f64, 1.0, 1e-12));
 
     // aortic_arch_I: L = 0.0744137655 m, M = 74, Rp = 0.01595, Rd = 0.0129524399 m, E = 225 kPa,
     // no h0 (Avolio on the mean radius), gamma_profile 2, Pext = 10 kPa
@@ -125,7 +125,7 @@ fn adan56_loads_with_its_graph_and_units() {
         load_model(&file("adan56.yaml"), Some(1e-4), None)
             .unwrap()
             .problem
-            .n_steps,
+            .n_steps(),
         100_000
     );
 }
@@ -134,12 +134,12 @@ fn adan56_loads_with_its_graph_and_units() {
 fn invitro_37_loads_with_its_wk2_outlets() {
     let m = load_model(&file("invitro_model.yaml"), None, Some(1)).unwrap();
     let p = &m.problem;
-    assert_eq!(p.network.len(), 37);
-    assert_eq!(p.network.spec().outlets.len(), 16);
+    assert_eq!(p.network().len(), 37);
+    assert_eq!(p.network().spec().outlets.len(), 16);
     let (total, stat) = junction_kinds(p);
     assert_eq!((total, stat), (6, vec![(1, 2); 15]));
     // `outlet: wk3` with R1 = 2.67e9 Pa s/m^3 and Cc = 1e-13 m^3/Pa only: a wk2, r1 = 0
-    let spec = p.network.spec();
+    let spec = p.network().spec();
     let (name, c) = &spec.outlets[0];
     let Condition::Windkessel(w) = c else {
         panic!("{name}: {c:?}")
@@ -156,7 +156,7 @@ fn invitro_37_loads_with_its_wk2_outlets() {
         .collect();
     assert!(all_r.iter().any(|&r| close(r, 2.67e4, 1e-12)), "{all_r:?}");
     // v1: Rp = 0.0144, Rd = 0.013 m, E = 683224.72873 Pa, M = 36, `gamma profile: 9`
-    let v = p.network.vessel(0);
+    let v = p.network().vessel(0);
     assert_eq!(v.mesh().n_elements(), 36);
     assert!(close(v.a0()[0], std::f64::consts::PI * 1.44 * 1.44, 1e-14));
     let h0 = openbf::avolio_h0(0.5 * (0.0144 + 0.013)) * 100.0;
@@ -185,10 +185,10 @@ fn invitro_37_loads_with_its_wk2_outlets() {
 fn ibif_loads_as_a_static_bifurcation_of_two_windkessels() {
     let m = load_model(&file("ibif.yaml"), None, None).unwrap();
     let p = &m.problem;
-    assert_eq!(p.network.len(), 3);
+    assert_eq!(p.network().len(), 3);
     assert_eq!(junction_kinds(p), (0, vec![(1, 2)]));
     assert_eq!(m.n_cycles, 10);
-    let v = p.network.vessel(0);
+    let v = p.network().vessel(0);
     // parent: R0 = 0.7581e-2 m, h0 = 0.9e-3 m, E = 500.0e3 Pa (an exponent without a sign)
     assert!(close(v.beta0()[0], 4.0 / 3.0 * 5e6 * 0.09 / 0.7581, 1e-14));
     assert!(v.beta0().iter().all(|&b| b == v.beta0()[0]));
@@ -207,7 +207,7 @@ fn ibif_loads_as_a_static_bifurcation_of_two_windkessels() {
     );
     // dt: 0.7 CFL of the rest state with the peak inflow speed added to the wave speeds,
     // rounded to a whole number of steps per cycle
-    let Condition::Flux(s) = &p.network.spec().inlets[0].1 else {
+    let Condition::Flux(s) = &p.network().spec().inlets[0].1 else {
         panic!()
     };
     let q_peak = s.v().iter().fold(0.0f64, |a, x| a.max(x.abs()));
@@ -215,7 +215,7 @@ fn ibif_loads_as_a_static_bifurcation_of_two_windkessels() {
     assert!(m_in > 0.05 && m_in < 0.2, "{m_in}");
     let mut dt_max = f64::INFINITY;
     for k in 0..3 {
-        let v = p.network.vessel(k);
+        let v = p.network().vessel(k);
         let c = v
             .beta0()
             .iter()
@@ -224,9 +224,9 @@ fn ibif_loads_as_a_static_bifurcation_of_two_windkessels() {
         dt_max = dt_max.min(v.mesh().h()[0] / (c * (1.0 + m_in)));
     }
     dt_max *= DT_SAFETY * CFL_LIMIT;
-    assert!(p.dt <= dt_max && p.dt > dt_max * (1.0 - 1.0 / m.steps_per_cycle as f64) - 1e-15);
-    assert!(close(p.dt * m.steps_per_cycle as f64, 1.1, 1e-12));
-    assert_eq!(p.n_steps, 10 * m.steps_per_cycle);
+    assert!(p.dt() <= dt_max && p.dt() > dt_max * (1.0 - 1.0 / m.steps_per_cycle as f64) - 1e-15);
+    assert!(close(p.dt() * m.steps_per_cycle as f64, 1.1, 1e-12));
+    assert_eq!(p.n_steps(), 10 * m.steps_per_cycle);
 }
 
 #[test]
@@ -305,7 +305,7 @@ fn bad_files_fail_with_errors_that_name_the_key_and_the_vessel() {
         Some(1),
     )
     .unwrap();
-    let net = &ve.problem.network;
+    let net = &ve.problem.network();
     let parent = (0..net.len()).find(|&v| net.name(v) == "parent").unwrap();
     let pv = net.vessel(parent);
     let r_si = (pv.a0()[0] / std::f64::consts::PI).sqrt() / 100.0;
@@ -336,7 +336,7 @@ fn bad_files_fail_with_errors_that_name_the_key_and_the_vessel() {
         Some(1),
     )
     .unwrap();
-    let net = &vp.problem.network;
+    let net = &vp.problem.network();
     let g = (0..net.len())
         .find_map(|v| net.vessel(v).wall_viscosity().first().copied())
         .unwrap();
@@ -377,7 +377,7 @@ fn bad_files_fail_with_errors_that_name_the_key_and_the_vessel() {
             Some(1),
         )
         .unwrap();
-        let net = &ok.network;
+        let net = &ok.network();
         assert!((0..net.len()).all(|v| !net.vessel(v).is_viscous()), "{k}");
     }
     // a bad number
@@ -452,7 +452,7 @@ fn inlet_files_that_start_late_or_stop_short() {
     )
     .unwrap();
     let m = openbf::load_model_str(&yaml, &dir, "late.yml", None, Some(1)).unwrap();
-    let Condition::Flux(s) = &m.problem.network.spec().inlets[0].1 else {
+    let Condition::Flux(s) = &m.problem.network().spec().inlets[0].1 else {
         panic!()
     };
     assert_eq!(s.t(), vec![0.0, 0.1, 0.5, 1.0]);
@@ -470,7 +470,7 @@ fn inlet_files_that_start_late_or_stop_short() {
     )
     .unwrap();
     let m = openbf::load_model_str(&yaml, &dir, "sorted.yml", None, Some(1)).unwrap();
-    let Condition::Flux(s) = &m.problem.network.spec().inlets[0].1 else {
+    let Condition::Flux(s) = &m.problem.network().spec().inlets[0].1 else {
         panic!()
     };
     assert_eq!(
@@ -525,11 +525,11 @@ fn openbf_test_models_run() {
     ] {
         let p = load(&file(f), None, Some(2)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert_eq!(
-            (p.network.len(), p.network.junctions().len()),
+            (p.network().len(), p.network().junctions().len()),
             (nv, nj),
             "{f}"
         );
-        let tr = simulate_network(&p, p.n_steps).unwrap_or_else(|e| panic!("{f}: {e}"));
+        let tr = simulate_network(&p, p.n_steps()).unwrap_or_else(|e| panic!("{f}: {e}"));
         for v in 0..nv {
             assert!(tr.area[v].iter().all(|a| a.is_finite() && *a > 0.0), "{f}");
             assert!(tr.flux[v].iter().all(|q| q.is_finite()), "{f}");
@@ -537,12 +537,12 @@ fn openbf_test_models_run() {
     }
     // the aspirator's two inlets: an anastomosis of two parents, static pressure
     let p = load(&file("aspirator.yml"), None, Some(1)).unwrap();
-    let j = &p.network.junctions()[0];
+    let j = &p.network().junctions()[0];
     assert_eq!(
         (j.parents.len(), j.children.len(), j.pressure),
         (2, 1, JunctionPressure::Static)
     );
-    assert_eq!(p.network.spec().inlets.len(), 2);
+    assert_eq!(p.network().spec().inlets.len(), 2);
 }
 
 /// openBF's stored results of the last cycle at a vessel's middle cell, `(t, P [Pa], Q [m^3/s])`.
@@ -579,11 +579,14 @@ fn compare_model(
     // run through the cycle the references come from
     let t_end = refs[0].last().unwrap()[0];
     let cycles = (t_end / m.period).ceil() as usize;
-    let mut p = m.problem.clone();
-    p.n_steps = cycles * m.steps_per_cycle;
+    let p = m
+        .problem
+        .clone()
+        .with_n_steps(cycles * m.steps_per_cycle)
+        .unwrap();
     let every = (m.steps_per_cycle / 2000).max(1);
     let tr = simulate_network(&p, every).unwrap();
-    let net = &p.network;
+    let net = &p.network();
     let mut out = Vec::new();
     for (vname, r) in vessels.iter().zip(&refs) {
         let v = net.index(vname).unwrap();
@@ -691,8 +694,8 @@ fn circle_of_willis_loads_with_its_loops() {
     // Alastruey et al. 2007 (openBF models/alastruey2007): 33 vessels, the circle closes loops,
     // so some nodes join two parents and one child (static, as openBF's anastomosis)
     let p = load(&file("circle_of_willis.yaml"), None, Some(1)).unwrap();
-    assert_eq!(p.network.len(), 33);
-    assert_eq!(p.network.spec().outlets.len(), 11);
+    assert_eq!(p.network().len(), 33);
+    assert_eq!(p.network().spec().outlets.len(), 11);
     let (total, stat) = junction_kinds(&p);
     assert_eq!(total, 0);
     let mut want = vec![(1, 2); 14];
@@ -725,7 +728,7 @@ fn agrees_with_openbf_results_for_circle_of_willis() {
     let mut m =
         openbf::load_model_str(&text, &data(), "circle_of_willis (openBF HEAD)", None, None)
             .unwrap();
-    let mut net = m.problem.network.clone();
+    let mut net = m.problem.network().clone();
     for v in 0..net.len() {
         if let Some(Condition::Windkessel(w)) = net.condition(v, Side::Outlet).cloned() {
             let vs = net.vessel(v);
@@ -737,7 +740,7 @@ fn agrees_with_openbf_results_for_circle_of_willis() {
                 .unwrap();
         }
     }
-    m.problem.network = net;
+    m.problem = m.problem.clone().with_network(net).unwrap();
     println!("as openBF HEAD runs it (gamma 2, R2 = R1 - Z0):");
     for (v, ep, eq) in compare_model("circle_of_willis", &m, &vessels) {
         assert!(ep.is_finite() && eq.is_finite(), "{v}");
@@ -757,8 +760,8 @@ fn balanced_meshes_keep_the_time_step_and_the_stability_with_fewer_nodes() {
     };
     let a = load_model_with(&file("adan56.yaml"), &opts(MeshRule::OpenBf)).unwrap();
     let b = load_model_with(&file("adan56.yaml"), &opts(MeshRule::Balanced)).unwrap();
-    let (na, nb) = (&a.problem.network, &b.problem.network);
-    assert_eq!(a.problem.dt, b.problem.dt);
+    let (na, nb) = (a.problem.network(), b.problem.network());
+    assert_eq!(a.problem.dt(), b.problem.dt());
     assert_eq!(na.len(), nb.len());
     let nodes = |n: &tg1d_core::network::Network| -> usize {
         (0..n.len()).map(|v| n.vessel(v).mesh().n_nodes()).sum()
@@ -767,7 +770,7 @@ fn balanced_meshes_keep_the_time_step_and_the_stability_with_fewer_nodes() {
         "ADAN56: {} nodes on openBF's meshes, {} balanced (dt {:.4e} s)",
         nodes(na),
         nodes(nb),
-        b.problem.dt
+        b.problem.dt()
     );
     assert!(nodes(nb) < nodes(na));
     // every vessel: no finer than openBF's, stable at dt, and at the margin unless capped
@@ -781,11 +784,11 @@ fn balanced_meshes_keep_the_time_step_and_the_stability_with_fewer_nodes() {
                 < 1e-12
         );
     }
-    assert!(stable_dt(nb) >= b.problem.dt * (1.0 - 1e-12));
+    assert!(stable_dt(nb) >= b.problem.dt() * (1.0 - 1e-12));
     let m = 0.0;
     let tight = (0..nb.len())
         .filter(|&v| nb.vessel(v).mesh().n_elements() > 5)
-        .map(|v| b.problem.dt / vessel_dt(nb.vessel(v), m))
+        .map(|v| b.problem.dt() / vessel_dt(nb.vessel(v), m))
         .fold(0.0, f64::max);
     assert!(tight > 0.5, "some vessel is near the margin ({tight})");
     assert!(
@@ -793,7 +796,7 @@ fn balanced_meshes_keep_the_time_step_and_the_stability_with_fewer_nodes() {
         "{:?}",
         b.notes
     );
-    let short = NetProblem::new(nb.clone(), b.problem.dt, 400, None).unwrap();
+    let short = NetProblem::new(nb.clone(), b.problem.dt(), 400, None).unwrap();
     let tr = simulate_network(&short, 100).unwrap();
     assert!(tr.flux.iter().flatten().all(|q| q.is_finite()));
 }

@@ -68,7 +68,7 @@ fn an_empty_group_is_refused() {
 fn adan56_on_two_cores_is_one_core_bitwise() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/openbf/adan56.yaml");
     let full = openbf::load(&path, None, Some(1)).unwrap();
-    let p = NetProblem::new(full.network.clone(), full.dt, 600, None).unwrap();
+    let p = NetProblem::new(full.network().clone(), full.dt(), 600, None).unwrap();
     let obs = net_obs(&p);
     let o: Vec<_> = obs.iter().map(|(v, o)| (*v, o)).collect();
     let s = NetSetup::new(&p).unwrap();

@@ -23,17 +23,11 @@ fn vessel(len: f64, n_el: usize, a0: f64, b0: f64) -> Vessel {
     let z: Vec<f64> = (0..=n_el).map(|i| len * i as f64 / n_el as f64).collect();
     let n = z.len();
     let a: Vec<f64> = z.iter().map(|&x| a0 * (1.0 - 0.1 * x / len)).collect();
-    Vessel::new(
-        Mesh::from_nodes(z).unwrap(),
-        a,
-        vec![b0; n],
-        0.5,
-        1.0,
-        0.8,
-        1.0,
-        0.0,
-    )
-    .unwrap()
+    Vessel::builder(Mesh::from_nodes(z).unwrap(), a)
+        .beta0(vec![b0; n])
+        .friction(0.8)
+        .build()
+        .unwrap()
 }
 
 /// One cycle of inflow, periodic: a systolic pulse over a mean flow (cm³/s).
@@ -91,9 +85,9 @@ fn opts(tol_mmhg: f64, max_cycles: usize) -> PeriodicOptions {
 
 /// max over kept instants and nodes of |P_a - P_b| per vessel, by hand.
 fn dp_max(p: &NetProblem, a: &NetTrajectory, b: &NetTrajectory) -> Vec<f64> {
-    (0..p.network.len())
+    (0..p.network().len())
         .map(|v| {
-            let ves = p.network.vessel(v);
+            let ves = p.network().vessel(v);
             let (pa, pb) = (
                 ves.pressure_rows(&a.area[v]).unwrap(),
                 ves.pressure_rows(&b.area[v]).unwrap(),
@@ -138,7 +132,7 @@ fn a_bifurcation_with_windkessels_reaches_the_periodic_state() {
     }
     // the mean pressure of the periodic state is about Q_mean R (R2 of both outlets in parallel)
     let pr = p
-        .network
+        .network()
         .vessel(0)
         .pressure_rows(&run.last.area[0])
         .unwrap();
@@ -161,7 +155,7 @@ fn the_periodic_state_restarted_changes_by_less_than_the_tolerance() {
     let run = run_network_to_periodic(&p, &opts(tol, 40)).unwrap();
     assert!(run.report.converged());
     let next = run.next_problem();
-    assert_eq!(next.n_steps, 8000);
+    assert_eq!(next.n_steps(), 8000);
     let tr = simulate_network(&next, run.report.every).unwrap();
     let d = dp_max(&p, &tr, &run.last);
     for (v, d) in d.iter().enumerate() {
@@ -228,14 +222,16 @@ fn per_vessel_diagnostics_are_those_computed_by_hand() {
     for _ in 0..4 {
         let tr = simulate_network(&q, 100).unwrap();
         let k = tr.t.len() - 1;
-        q.initial = Some(
-            (0..3)
-                .map(|v| {
-                    let n = tr.n_nodes[v];
-                    (tr.area[v][k * n..].to_vec(), tr.flux[v][k * n..].to_vec())
-                })
-                .collect(),
-        );
+        q = q
+            .with_initial(Some(
+                (0..3)
+                    .map(|v| {
+                        let n = tr.n_nodes[v];
+                        (tr.area[v][k * n..].to_vec(), tr.flux[v][k * n..].to_vec())
+                    })
+                    .collect(),
+            ))
+            .unwrap();
         trs.push(tr);
     }
     for c in 1..4 {
@@ -245,7 +241,7 @@ fn per_vessel_diagnostics_are_those_computed_by_hand() {
             assert_eq!(h.dp_max, d[v], "cycle {} vessel {v}", c + 1);
             assert_eq!(h.ratio, d[v] / (2.0 * MMHG));
             // the place of the maximum holds it
-            let ves = p.network.vessel(v);
+            let ves = p.network().vessel(v);
             let n = ves.mesh().n_nodes();
             let row = trs[c].t.iter().position(|&t| t == h.dp_t).unwrap();
             let pa = ves.pressure_rows(&trs[c].area[v]).unwrap();
@@ -329,7 +325,7 @@ fn old_driver(
     every: usize,
 ) -> (usize, Vec<f64>, bool, Vec<f64>, Vec<f64>, Problem) {
     let mut p = problem.clone();
-    let n = p.vessel.mesh().n_nodes();
+    let n = p.vessel().mesh().n_nodes();
     let mut changes = Vec::new();
     for cycle in 1..=max_cycles {
         let tr = simulate(&p, every).unwrap();
@@ -344,15 +340,14 @@ fn old_driver(
         let mut ch = 0.0f64;
         for i in 0..n {
             ch = ch
-                .max((a1[i] - a0[i]).abs() / p.vessel.a0()[i])
+                .max((a1[i] - a0[i]).abs() / p.vessel().a0()[i])
                 .max((q1[i] - q0[i]).abs() / qmax);
         }
         changes.push(ch);
         if ch < tol || cycle == max_cycles {
             return (cycle, changes, ch < tol, tr.area, tr.flux, p);
         }
-        p.initial_area = Some(a1.to_vec());
-        p.initial_flux = Some(q1.to_vec());
+        p = p.with_initial(Some((a1.to_vec(), q1.to_vec()))).unwrap();
     }
     unreachable!()
 }
@@ -415,8 +410,11 @@ fn a_restart_from_the_returned_state_is_the_next_cycle_for_every_kind_of_end() {
         Condition::Reflection(0.4),
         wk(2000.0, 4e-5, 2.5e4),
     ] {
-        let mut p = single(4000);
-        p.outlet = outlet.clone();
+        let p = single(4000);
+        let p = p
+            .clone()
+            .with_conditions(p.inlet().clone(), outlet.clone())
+            .unwrap();
         let o = |m| PeriodicOptions {
             tol_mmhg: Some(1e-12),
             max_cycles: m,
@@ -504,7 +502,7 @@ fn misuse_and_failures_are_typed_errors() {
     );
     // a non-periodic inlet
     let mut q = p.clone();
-    let spec = q.network.spec().clone();
+    let spec = q.network().spec().clone();
     let np = |spec: tg1d_core::network::NetworkSpec, dt: f64| {
         NetProblem::new(
             Network::new(spec.vessels, spec.junctions, spec.inlets, spec.outlets).unwrap(),
@@ -580,11 +578,14 @@ fn misuse_and_failures_are_typed_errors() {
     );
     // a single vessel names its ends as the single-vessel problem does
     let mut sp = single(800);
-    let Condition::Flux(s) = sp.inlet.clone() else {
+    let Condition::Flux(s) = sp.inlet().clone() else {
         unreachable!()
     };
     let s = s.with_periodic("inlet", false).unwrap();
-    sp.inlet = Condition::Flux(s);
+    sp = sp
+        .clone()
+        .with_conditions(Condition::Flux(s), sp.outlet().clone())
+        .unwrap();
     says(
         run_to_periodic(&sp, &o).unwrap_err(),
         &["invalid input `inlet flux`", "not periodic"],

@@ -113,7 +113,7 @@ fn a_zero_coefficient_changes_no_value_and_an_elastic_wall_has_no_coefficient() 
         assert!(ge[v].wall_viscosity.is_empty());
         assert_eq!(
             gz[v].wall_viscosity.len(),
-            zero.network.vessel(v).a0().len()
+            zero.network().vessel(v).a0().len()
         );
         // the derivative at zero is not zero: the coefficient acts
         assert!(gz[v].wall_viscosity.iter().any(|g| *g != 0.0));
@@ -155,10 +155,10 @@ fn dot_product_tangent_against_adjoint_with_viscous_walls() {
     }
     // flux data only (no pressure source needs the final state: the viscous reverse does)
     let p = bifurcation(Some(3.0), false, 300);
-    let t_end = p.dt * p.n_steps as f64;
+    let t_end = p.dt() * p.n_steps() as f64;
     let obs: Vec<_> = (0..3)
         .map(|v| {
-            let z = p.network.vessel(v).mesh().z();
+            let z = p.network().vessel(v).mesh().z();
             (v, obs_on(z[0], z[z.len() - 1], t_end, 5 + v as u64, false))
         })
         .collect();
@@ -172,19 +172,19 @@ fn dot_product_tangent_against_adjoint_with_viscous_walls() {
     );
     // one vessel
     let p = single(3.0);
-    let z = p.vessel.mesh().z();
+    let z = p.vessel().mesh().z();
     let o = obs_on(z[0], z[z.len() - 1], DT * 300.0, 3, true);
     let (_, g, _) = gradient(&p, &o, None).unwrap();
     let mut d = InputVector::zeros_for(&p);
     let mut rng = Rng::new(9);
     d.wall_viscosity = p
-        .vessel
+        .vessel()
         .wall_viscosity()
         .iter()
         .map(|g| 0.1 * g * rng.sym())
         .collect();
     d.beta0 = p
-        .vessel
+        .vessel()
         .beta0()
         .iter()
         .map(|b| 1e-3 * b * rng.sym())
@@ -212,11 +212,16 @@ fn taylor_remainder_with_viscous_walls_falls_with_order_two() {
     }
     // one vessel, along the coefficient alone
     let p1 = single(3.0);
-    let z = p1.vessel.mesh().z();
+    let z = p1.vessel().mesh().z();
     let o1 = obs_on(z[0], z[z.len() - 1], DT * 300.0, 3, true);
     let (m1, g1, _) = gradient(&p1, &o1, None).unwrap();
     let mut d1 = InputVector::zeros_for(&p1);
-    d1.wall_viscosity = p1.vessel.wall_viscosity().iter().map(|g| 0.5 * g).collect();
+    d1.wall_viscosity = p1
+        .vessel()
+        .wall_viscosity()
+        .iter()
+        .map(|g| 0.5 * g)
+        .collect();
     let (rem1, rates1) = taylor_rates(m1.j, g1.dot(&d1), |eps| {
         misfit(&perturbed(&p1, &d1, eps), &o1).unwrap().j
     });
@@ -229,7 +234,7 @@ fn taylor_remainder_with_viscous_walls_falls_with_order_two() {
 #[test]
 fn wall_viscosity_gradients_match_central_differences() {
     let p = bifurcation(Some(3.0), false, 400);
-    let net = &p.network;
+    let net = &p.network();
     let obs = net_obs(&p);
     let o = refs(&obs);
     let set = NetParamSet::new(
@@ -292,7 +297,11 @@ fn harmonic_tube(
     let n_el = (len / h).round() as usize;
     let mesh = Mesh::uniform(0.0, len, n_el).unwrap();
     let n = n_el + 1;
-    let v = Vessel::new(mesh, vec![a0; n], vec![b0; n], 0.5, 1.0, 0.0, rho, 0.0)
+    let v = Vessel::builder(mesh, vec![a0; n])
+        .beta0(vec![b0; n])
+        .friction(0.0)
+        .density(rho)
+        .build()
         .unwrap()
         .with_wall_viscosity(vec![gamma; n])
         .unwrap();
@@ -382,13 +391,13 @@ fn a_harmonic_wave_is_damped_and_carried_as_the_linear_dispersion_relation_says(
 /// the interpolated state is the interpolated nodal pressure).
 fn two_site_data(truth: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observations)> {
     use tg1d_core::observe::Observations;
-    let ts: Vec<f64> = (1..=truth.n_steps / 20)
-        .map(|k| (20 * k) as f64 * truth.dt)
+    let ts: Vec<f64> = (1..=truth.n_steps() / 20)
+        .map(|k| (20 * k) as f64 * truth.dt())
         .collect();
     let template: Vec<(usize, Observations)> = [0usize, 1]
         .iter()
         .map(|&v| {
-            let z = truth.network.vessel(v).mesh().z();
+            let z = truth.network().vessel(v).mesh().z();
             let zs = vec![z[z.len() / 2]];
             let m = ts.len();
             (
@@ -410,7 +419,7 @@ fn two_site_data(truth: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observat
         .zip(model_values(truth, &template))
         .map(|((v, t), (ma, mq))| {
             // the nodal pressure of the site's node (wall law, docs/model.md §1)
-            let ves = truth.network.vessel(*v);
+            let ves = truth.network().vessel(*v);
             let i = ves.mesh().n_nodes() / 2;
             let p = ma
                 .iter()
@@ -436,7 +445,7 @@ fn two_site_data(truth: &NetProblem) -> Vec<(usize, tg1d_core::observe::Observat
 fn a_twin_recovers_the_wall_viscosity_and_a_stiffness_from_flux_and_pressure_at_two_sites() {
     use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
     let p = bifurcation(Some(3.0), false, 800);
-    let net = &p.network;
+    let net = &p.network();
     let params = vec![
         NetParam::factor(
             net,

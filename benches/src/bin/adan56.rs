@@ -24,14 +24,14 @@ fn main() {
     let nodes = s.n_nodes();
     println!(
         "ADAN56: {} vessels, {} junctions, {} nodes, dt {:.3e} s, {} steps per cycle, fused passes: {}",
-        p.network.len(),
-        p.network.junctions().len(),
+        p.network().len(),
+        p.network().junctions().len(),
         nodes,
-        p.dt,
-        p.n_steps,
+        p.dt(),
+        p.n_steps(),
         s.fused()
     );
-    let one = net_single_dt(nodes - 1, p.n_steps, p.dt);
+    let one = net_single_dt(nodes - 1, p.n_steps(), p.dt());
     let (on, oo) = (net_obs(&p), net_obs(&one));
     let on: Vec<_> = on.iter().map(|(v, o)| (*v, o)).collect();
     let oo: Vec<_> = oo.iter().map(|(v, o)| (*v, o)).collect();
@@ -91,7 +91,7 @@ fn main() {
             );
         }
         // the gradient (256 MiB), one core against two, with the forwards of the same run
-        let mask = vec![false; p.network.len()];
+        let mask = vec![false; p.network().len()];
         let (mut f1, mut f2, mut g1, mut g2) =
             (f64::INFINITY, f64::INFINITY, f64::INFINITY, f64::INFINITY);
         for _ in 0..reps {
@@ -117,7 +117,7 @@ fn main() {
         let p10 = openbf::load(&path, None, Some(10)).expect("ADAN56 loads");
         let o10 = net_obs(&p10);
         let o10: Vec<_> = o10.iter().map(|(v, o)| (*v, o)).collect();
-        let mask = vec![false; p10.network.len()];
+        let mask = vec![false; p10.network().len()];
         let tf = time(&|| {
             black_box(misfit_network(&p10, &o10).unwrap());
         });
@@ -130,19 +130,19 @@ fn main() {
         println!(
             "ten cycles ({} steps), 1 GiB: forward {tf:.1} s, gradient {tg:.1} s = {:.2} forwards; J {:.6e}; \
              {} slots of {} states, {:.0} MiB held ({:.0} MiB schedule), {} steps recomputed ({:.2} forwards); finite: {finite}",
-            p10.n_steps,
+            p10.n_steps(),
             tg / tf,
             m.j,
             st.slots,
-            p10.n_steps,
+            p10.n_steps(),
             st.bytes_held as f64 / (1 << 20) as f64,
             st.schedule_bytes as f64 / (1 << 20) as f64,
             st.recomputed_steps,
-            st.recomputed_steps as f64 / p10.n_steps as f64
+            st.recomputed_steps as f64 / p10.n_steps() as f64
         );
     }
     if a.get(2).map(String::as_str) == Some("grad") {
-        let mask = vec![false; p.network.len()];
+        let mask = vec![false; p.network().len()];
         let mut tg = f64::INFINITY;
         for _ in 0..reps {
             tg = tg.min(time(&|| {

@@ -38,19 +38,18 @@ fn main() {
         println!("tube{n} {:016x}", hash(&gradient(&p, &o, None).unwrap().1));
     }
     // the general power path (beta1 != 1/2)
-    let mut p = tube(37, 300);
-    let v = &p.vessel;
-    p.vessel = tg1d_core::model::Vessel::new(
-        v.mesh().clone(),
-        v.a0().to_vec(),
-        v.beta0().to_vec(),
-        0.55,
-        v.alpha(),
-        v.kr(),
-        v.rho(),
-        v.pext(),
-    )
-    .unwrap();
+    let p = tube(37, 300);
+    let v = p.vessel();
+    let v = tg1d_core::model::Vessel::builder(v.mesh().clone(), v.a0().to_vec())
+        .beta0(v.beta0().to_vec())
+        .beta1(0.55)
+        .alpha(v.alpha())
+        .friction(v.kr())
+        .density(v.rho())
+        .external_pressure(v.pext())
+        .build()
+        .unwrap();
+    let p = p.clone().with_vessel(v).unwrap();
     let o = tube_obs(&p);
     println!(
         "tube37_beta1 {:016x}",

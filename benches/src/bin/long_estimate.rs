@@ -22,17 +22,16 @@ fn main() {
         std::hint::black_box(misfit(&p, &o).unwrap());
         tf = tf.min(t0.elapsed().as_secs_f64());
     }
-    let mut start = p.clone();
-    start.vessel = tg1d_core::model::Vessel::with_beta(
-        p.vessel.mesh().clone(),
-        p.vessel.a0().to_vec(),
-        BETA_TRUE * 1.3,
-        p.vessel.alpha(),
-        p.vessel.kr(),
-        p.vessel.rho(),
-        p.vessel.pext(),
-    )
-    .unwrap();
+    let start_vessel =
+        tg1d_core::model::Vessel::builder(p.vessel().mesh().clone(), p.vessel().a0().to_vec())
+            .beta(BETA_TRUE * 1.3)
+            .alpha(p.vessel().alpha())
+            .friction(p.vessel().kr())
+            .density(p.vessel().rho())
+            .external_pressure(p.vessel().pext())
+            .build()
+            .unwrap();
+    let start = p.clone().with_vessel(start_vessel).unwrap();
     let opts = EstimateOptions {
         max_iter: 6,
         global_search: GlobalSearch::Off,

@@ -42,7 +42,7 @@ fn versus(name: &str, net: &NetProblem, one: &NetProblem, reps: usize) {
     let _ = writeln!(
         std::io::stdout(),
         "{name:<34} network {rn:6.1} M node-steps/s, one vessel of {:5} nodes {ro:6.1} M: network / vessel = {:.3}",
-        net_node_steps(one) as usize / one.n_steps,
+        net_node_steps(one) as usize / one.n_steps(),
         rn / ro
     );
 }
@@ -98,7 +98,7 @@ fn main() {
 
 /// Gradient / forward; `beta1`: with the beta1 adjoints (a logarithm per node and step).
 fn ratio(name: &str, p: &NetProblem, reps: usize, beta1: bool) {
-    let mask = vec![beta1; p.network.len()];
+    let mask = vec![beta1; p.network().len()];
     let o = net_obs(p);
     let o: Vec<_> = o.iter().map(|(v, o)| (*v, o)).collect();
     let (mut tf, mut tg) = (f64::INFINITY, f64::INFINITY);

@@ -11,7 +11,7 @@ fn main() {
     let o = net_obs(&p);
     let o: Vec<_> = o.iter().map(|(v, o)| (*v, o)).collect();
     let forward_only = a.get(2).map(String::as_str) == Some("forward");
-    let mask = vec![a.get(2).map(String::as_str) != Some("nobeta1"); p.network.len()];
+    let mask = vec![a.get(2).map(String::as_str) != Some("nobeta1"); p.network().len()];
     for _ in 0..reps {
         if forward_only {
             std::hint::black_box(misfit_network(&p, &o).unwrap());

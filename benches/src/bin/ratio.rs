@@ -30,7 +30,7 @@ fn measure(name: &str, p: &Problem, o: &Observations, reps: usize) {
         tf = tf.min(time(&fwd));
         tg = tg.min(time(&grad));
     }
-    let node_steps = (p.vessel.mesh().n_nodes() * p.n_steps) as f64;
+    let node_steps = (p.vessel().mesh().n_nodes() * p.n_steps()) as f64;
     // (a closed pipe, as with `| head`, ends the output quietly)
     let _ = writeln!(
         std::io::stdout(),

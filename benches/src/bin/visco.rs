@@ -21,7 +21,7 @@ fn time(f: &dyn Fn()) -> f64 {
 fn times(p: &NetProblem) -> [f64; 2] {
     let o = net_obs(p);
     let o: Vec<_> = o.iter().map(|(v, o)| (*v, o)).collect();
-    let mask = vec![false; p.network.len()];
+    let mask = vec![false; p.network().len()];
     [
         time(&|| {
             black_box(misfit_network(p, &o).unwrap());

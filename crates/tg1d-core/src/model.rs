@@ -65,8 +65,8 @@ fn check_field_positive(name: &str, f: &[f64], n: usize) -> Result<()> {
 }
 
 /// The vessel: mesh, nodal fields `A0`, `beta0`, and the scalar coefficients (docs/model.md §1).
-/// Valid by construction: made by [`Vessel::new`], [`Vessel::with_beta`] and the `with_*` /
-/// `set_*` methods, or deserialized, all of which validate; the fields are read through the
+/// Valid by construction: made by [`Vessel::builder`] and the `with_*` / `set_*` methods, or
+/// deserialized, all of which validate; the fields are read through the
 /// accessors of the same names.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "VesselData")]
@@ -95,6 +95,150 @@ pub struct Vessel {
     /// empty for an elastic wall (no viscous step at all)
     #[serde(default)]
     pub(crate) wall_viscosity: Vec<f64>,
+}
+
+/// The default friction coefficient `K_R = 8 pi nu` with `nu = 0.03` cm^2/s (docs/model.md §7).
+pub const DEFAULT_FRICTION: f64 = 8.0 * std::f64::consts::PI * 0.03;
+
+/// Builds a [`Vessel`] ([`Vessel::builder`]): the mesh and the rest area, the wall (`beta0`
+/// or `beta`), and optional scalars with these defaults: `beta1 = 1/2`, `alpha = 1`,
+/// friction [`DEFAULT_FRICTION`], density 1, external pressure 0, an elastic wall.
+/// [`VesselBuilder::build`] validates everything and names what it refuses.
+#[derive(Clone, Debug)]
+#[must_use = "a builder does nothing until `build` is called"]
+pub struct VesselBuilder {
+    mesh: Mesh,
+    a0: Vec<f64>,
+    /// `beta0` at every node (with `beta1`)
+    beta0: Option<Vec<f64>>,
+    /// the paper's scalar `beta`: `beta0 = 2 rho A0 beta`, `beta1 = 1/2`
+    beta: Option<f64>,
+    beta1: Option<f64>,
+    alpha: f64,
+    kr: f64,
+    rho: f64,
+    pext: f64,
+    wall_viscosity: Vec<f64>,
+}
+
+impl VesselBuilder {
+    /// The wall coefficient `beta0` at every node (docs/model.md §2).
+    pub fn beta0(mut self, beta0: Vec<f64>) -> Self {
+        self.beta0 = Some(beta0);
+        self
+    }
+
+    /// The paper's scalar stiffness `beta` (eq. 6): `beta0 = 2 rho A0 beta` at every node, kept
+    /// tied to `A0` by every parameterization, and `beta1 = 1/2`.
+    pub fn beta(mut self, beta: f64) -> Self {
+        self.beta = Some(beta);
+        self
+    }
+
+    /// The wall-law power `beta1` (default 1/2; a vessel built from `beta` has 1/2).
+    pub fn beta1(mut self, beta1: f64) -> Self {
+        self.beta1 = Some(beta1);
+        self
+    }
+
+    /// The Coriolis coefficient `alpha` (default 1).
+    pub fn alpha(mut self, alpha: f64) -> Self {
+        self.alpha = alpha;
+        self
+    }
+
+    /// The friction coefficient `K_R` (default [`DEFAULT_FRICTION`]).
+    pub fn friction(mut self, kr: f64) -> Self {
+        self.kr = kr;
+        self
+    }
+
+    /// The blood density `rho` (default 1).
+    pub fn density(mut self, rho: f64) -> Self {
+        self.rho = rho;
+        self
+    }
+
+    /// The external pressure `P_ext` (default 0).
+    pub fn external_pressure(mut self, pext: f64) -> Self {
+        self.pext = pext;
+        self
+    }
+
+    /// The Kelvin–Voigt coefficient `Gamma` at every node (docs/model.md §14; default empty:
+    /// an elastic wall).
+    pub fn wall_viscosity(mut self, gamma: Vec<f64>) -> Self {
+        self.wall_viscosity = gamma;
+        self
+    }
+
+    /// Validate and build.
+    pub fn build(self) -> Result<Vessel> {
+        let VesselBuilder {
+            mesh,
+            a0,
+            beta0,
+            beta,
+            beta1,
+            alpha,
+            kr,
+            rho,
+            pext,
+            wall_viscosity,
+        } = self;
+        const EITHER: &str = "give exactly one: beta (the paper's eq. 6, beta0 = 2 rho A0 beta, beta1 = 0.5) or beta0 (a float or one value per node)";
+        let (beta0, beta) = match (beta0, beta) {
+            (Some(_), Some(_)) => {
+                return Err(Tg1dError::input(
+                    "beta, beta0",
+                    format!("both were given -- {EITHER}"),
+                ))
+            }
+            (None, None) => {
+                return Err(Tg1dError::input(
+                    "beta, beta0",
+                    format!("neither was given -- {EITHER}"),
+                ))
+            }
+            (Some(b0), None) => (b0, None),
+            (None, Some(beta)) => {
+                if let Some(b1) = beta1.filter(|&b| b != 0.5) {
+                    return Err(Tg1dError::input(
+                        "beta1",
+                        format!(
+                            "is {b1} but a vessel built from beta has beta1 = 0.5 (eq. 6) -- drop beta1, \
+                             or give beta0 = 2 * density * area0 * beta together with beta1"
+                        ),
+                    ));
+                }
+                check_positive("beta", beta)?;
+                check_positive("density", rho)?;
+                check_field_positive("area0", &a0, mesh.n_nodes())?;
+                let b0 = Vessel::beta0_from_beta(&a0, rho, beta);
+                if let Some(i) = b0.iter().position(|b| !(b.is_finite() && *b > 0.0)) {
+                    return Err(Tg1dError::input(
+                        "beta",
+                        format!("beta0 = 2 rho A0 beta = {:e} at node {i} is out of range (rho = {rho}, A0 = {}, beta = {beta}) -- check the units", b0[i], a0[i]),
+                    ));
+                }
+                (b0, Some(beta))
+            }
+        };
+        let v = Vessel {
+            mesh,
+            a0,
+            beta0,
+            beta1: beta1.unwrap_or(0.5),
+            alpha,
+            kr,
+            rho,
+            pext,
+            beta,
+            wall_viscosity,
+        };
+        v.validate()?;
+        Ok(v)
+    }
 }
 
 /// The serialized form of a [`Vessel`], validated into one on deserialization.
@@ -185,35 +329,37 @@ impl Vessel {
         &self.wall_viscosity
     }
 
-    /// Build and validate a vessel.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        mesh: Mesh,
-        a0: Vec<f64>,
-        beta0: Vec<f64>,
-        beta1: f64,
-        alpha: f64,
-        kr: f64,
-        rho: f64,
-        pext: f64,
-    ) -> Result<Vessel> {
-        let v = Vessel {
+    /// Start building a vessel on `mesh` with rest area `area0` at every node; give its wall
+    /// by [`VesselBuilder::beta0`] or [`VesselBuilder::beta`], then
+    /// [`VesselBuilder::build`] (which validates).
+    ///
+    /// ```
+    /// use tg1d_core::{Mesh, Vessel};
+    /// let mesh = Mesh::uniform(0.0, 10.0, 50).unwrap();
+    /// let v = Vessel::builder(mesh, vec![0.8; 51])
+    ///     .beta(2e5)
+    ///     .friction(0.5)
+    ///     .build()
+    ///     .unwrap();
+    /// assert_eq!(v.beta1(), 0.5);
+    /// assert_eq!(v.alpha(), 1.0);
+    /// ```
+    pub fn builder(mesh: Mesh, area0: Vec<f64>) -> VesselBuilder {
+        VesselBuilder {
             mesh,
-            a0,
-            beta0,
-            beta1,
-            alpha,
-            kr,
-            rho,
-            pext,
+            a0: area0,
+            beta0: None,
             beta: None,
+            beta1: None,
+            alpha: 1.0,
+            kr: DEFAULT_FRICTION,
+            rho: 1.0,
+            pext: 0.0,
             wall_viscosity: Vec::new(),
-        };
-        v.validate()?;
-        Ok(v)
+        }
     }
 
-    /// Check every field (they are public, and may come from deserialization).
+    /// Check every field (every constructor and deserialization call it).
     pub fn validate(&self) -> Result<()> {
         self.mesh.validate()?;
         let n = self.mesh.n_nodes();
@@ -240,33 +386,15 @@ impl Vessel {
             if self.beta1 != 0.5 {
                 return Err(Tg1dError::input("beta", "a vessel built from beta has beta1 = 1/2 -- build it with beta0 to use another beta1"));
             }
+            let b0 = Vessel::beta0_from_beta(&self.a0, self.rho, beta);
+            if let Some(i) = (0..n).find(|&i| b0[i].to_bits() != self.beta0[i].to_bits()) {
+                return Err(Tg1dError::input(
+                    "beta0",
+                    format!("is {:e} at node {i}, but a vessel built from beta = {beta} has beta0 = 2 rho A0 beta = {:e} there -- give beta0 without beta, or beta alone", self.beta0[i], b0[i]),
+                ));
+            }
         }
         Ok(())
-    }
-
-    /// A vessel built from the paper's `beta` (eq. 6): `beta0 = 2 rho A0 beta`, `beta1 = 1/2`.
-    pub fn with_beta(
-        mesh: Mesh,
-        a0: Vec<f64>,
-        beta: f64,
-        alpha: f64,
-        kr: f64,
-        rho: f64,
-        pext: f64,
-    ) -> Result<Vessel> {
-        check_positive("beta", beta)?;
-        check_positive("density", rho)?;
-        check_field_positive("area0", &a0, mesh.n_nodes())?;
-        let b0 = Vessel::beta0_from_beta(&a0, rho, beta);
-        if let Some(i) = b0.iter().position(|b| !(b.is_finite() && *b > 0.0)) {
-            return Err(Tg1dError::input(
-                "beta",
-                format!("beta0 = 2 rho A0 beta = {:e} at node {i} is out of range (rho = {rho}, A0 = {}, beta = {beta}) -- check the units", b0[i], a0[i]),
-            ));
-        }
-        let mut v = Vessel::new(mesh, a0, b0, 0.5, alpha, kr, rho, pext)?;
-        v.beta = Some(beta);
-        Ok(v)
     }
 
     /// This vessel with a visco-elastic (Kelvin–Voigt) wall of coefficient `gamma` per node
@@ -719,23 +847,57 @@ pub(crate) fn validate_initial(what: &str, a: &[f64], q: &[f64], n: usize) -> Re
 /// The largest number of time steps of one problem.
 pub const MAX_STEPS: usize = 1_000_000_000;
 
-/// A complete forward problem.
+/// A complete forward problem: a vessel, its two conditions, the time step, the step count
+/// and the initial state. Valid by construction: [`Problem::new`], the `with_*` methods and
+/// deserialization all check it, so its fields are private and read through accessors.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "ProblemData")]
 pub struct Problem {
     /// the vessel
-    pub vessel: Vessel,
+    pub(crate) vessel: Vessel,
     /// condition at z = z_0
-    pub inlet: Condition,
+    pub(crate) inlet: Condition,
     /// condition at z = z_N
-    pub outlet: Condition,
+    pub(crate) outlet: Condition,
     /// time step
-    pub dt: f64,
+    pub(crate) dt: f64,
     /// number of steps
-    pub n_steps: usize,
+    pub(crate) n_steps: usize,
     /// initial areas (None: A0)
-    pub initial_area: Option<Vec<f64>>,
+    pub(crate) initial_area: Option<Vec<f64>>,
     /// initial fluxes (None: 0)
-    pub initial_flux: Option<Vec<f64>>,
+    pub(crate) initial_flux: Option<Vec<f64>>,
+}
+
+/// The serialized form of a [`Problem`], validated into one on deserialization.
+#[derive(Deserialize)]
+struct ProblemData {
+    vessel: Vessel,
+    inlet: Condition,
+    outlet: Condition,
+    dt: f64,
+    n_steps: usize,
+    #[serde(default)]
+    initial_area: Option<Vec<f64>>,
+    #[serde(default)]
+    initial_flux: Option<Vec<f64>>,
+}
+
+impl TryFrom<ProblemData> for Problem {
+    type Error = Tg1dError;
+    fn try_from(d: ProblemData) -> Result<Problem> {
+        let p = Problem {
+            vessel: d.vessel,
+            inlet: d.inlet,
+            outlet: d.outlet,
+            dt: d.dt,
+            n_steps: d.n_steps,
+            initial_area: d.initial_area,
+            initial_flux: d.initial_flux,
+        };
+        p.validate().map_err(crate::error::refused)?;
+        Ok(p)
+    }
 }
 
 impl Problem {
@@ -765,11 +927,86 @@ impl Problem {
         Ok(p)
     }
 
-    /// Check what the problem's public fields may have broken: both conditions and their
-    /// coverage of the run, the time step and step count, the initial state (the vessel and the
-    /// samples are valid by construction). Every entry point of the library calls it before any
-    /// work.
-    pub fn validate(&self) -> Result<()> {
+    /// The vessel.
+    pub fn vessel(&self) -> &Vessel {
+        &self.vessel
+    }
+
+    /// The condition at `z = z_0`.
+    pub fn inlet(&self) -> &Condition {
+        &self.inlet
+    }
+
+    /// The condition at `z = z_N`.
+    pub fn outlet(&self) -> &Condition {
+        &self.outlet
+    }
+
+    /// The time step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The number of steps.
+    pub fn n_steps(&self) -> usize {
+        self.n_steps
+    }
+
+    /// The initial areas (None: `A0`).
+    pub fn initial_area(&self) -> Option<&[f64]> {
+        self.initial_area.as_deref()
+    }
+
+    /// The initial fluxes (None: 0).
+    pub fn initial_flux(&self) -> Option<&[f64]> {
+        self.initial_flux.as_deref()
+    }
+
+    /// This problem with another vessel (validated against the rest: the initial state's
+    /// length).
+    pub fn with_vessel(mut self, vessel: Vessel) -> Result<Problem> {
+        self.vessel = vessel;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// This problem with other conditions.
+    pub fn with_conditions(mut self, inlet: Condition, outlet: Condition) -> Result<Problem> {
+        self.inlet = inlet;
+        self.outlet = outlet;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// This problem with another time step and step count (the samples must cover the run).
+    pub fn with_time(mut self, dt: f64, n_steps: usize) -> Result<Problem> {
+        self.dt = dt;
+        self.n_steps = n_steps;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// This problem with `n_steps` steps (the samples must cover the run).
+    pub fn with_n_steps(self, n_steps: usize) -> Result<Problem> {
+        let dt = self.dt;
+        self.with_time(dt, n_steps)
+    }
+
+    /// This problem from another initial state `(A^0, Q^0)` (None: rest).
+    pub fn with_initial(mut self, initial: Option<(Vec<f64>, Vec<f64>)>) -> Result<Problem> {
+        (self.initial_area, self.initial_flux) = match initial {
+            None => (None, None),
+            Some((a, q)) => (Some(a), Some(q)),
+        };
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Check what the parts do not check alone: both conditions and their coverage of the
+    /// run, the time step and step count, the initial state (the vessel and the samples are
+    /// valid by construction). Every way of making a problem calls it, so the entry points
+    /// do not.
+    pub(crate) fn validate(&self) -> Result<()> {
         validate_time(self.dt, self.n_steps)?;
         if matches!(self.inlet, Condition::Windkessel(_)) {
             return Err(Tg1dError::input(

@@ -339,6 +339,18 @@ impl Network {
                 ));
             }
         }
+        // the conditions' values (their coverage of a run is the problem's to check)
+        for &(v, side, ref c) in &conditions {
+            let place = condition_place(&spec.vessels, nv, v, side);
+            c.validate_values(&place, side == Side::Inlet)
+                .map_err(|e| match c {
+                    // (the other refusals name the place already)
+                    Condition::Windkessel(_) if side == Side::Outlet => {
+                        e.in_vessel(&spec.vessels[v].0, nv)
+                    }
+                    _ => e,
+                })?;
+        }
         Ok(Network {
             spec,
             ends: ends_ok,
@@ -443,6 +455,16 @@ impl Network {
     }
 }
 
+/// How errors name the end `side` of vessel `v`: "inlet"/"outlet" for one vessel, else the
+/// vessel's name and end.
+fn condition_place(vessels: &[(String, Vessel)], nv: usize, v: usize, side: Side) -> String {
+    if nv == 1 {
+        side.name().to_string()
+    } else {
+        format!("vessel '{}' {}", vessels[v].0, end_name(side))
+    }
+}
+
 fn short_list<'a>(names: impl Iterator<Item = &'a str>) -> String {
     let v: Vec<&str> = names.take(11).collect();
     if v.len() > 10 {
@@ -453,17 +475,44 @@ fn short_list<'a>(names: impl Iterator<Item = &'a str>) -> String {
 }
 
 /// A forward problem over a network: the network, one time step for all vessels, the step
-/// count, and the initial state of every vessel (None: rest, `A = A0`, `Q = 0`).
+/// count, and the initial state of every vessel (None: rest, `A = A0`, `Q = 0`). Valid by
+/// construction ([`NetProblem::new`], the `with_*` methods and deserialization check it), so
+/// its fields are private and read through accessors.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NetProblemData")]
 pub struct NetProblem {
     /// the network
-    pub network: Network,
+    pub(crate) network: Network,
     /// time step
-    pub dt: f64,
+    pub(crate) dt: f64,
     /// number of steps
-    pub n_steps: usize,
+    pub(crate) n_steps: usize,
     /// initial (area, flux) of every vessel, in the network's order (None: rest)
-    pub initial: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+    pub(crate) initial: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+}
+
+/// The serialized form of a [`NetProblem`], validated into one on deserialization.
+#[derive(Deserialize)]
+struct NetProblemData {
+    network: Network,
+    dt: f64,
+    n_steps: usize,
+    #[serde(default)]
+    initial: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+}
+
+impl TryFrom<NetProblemData> for NetProblem {
+    type Error = Tg1dError;
+    fn try_from(d: NetProblemData) -> Result<NetProblem> {
+        let p = NetProblem {
+            network: d.network,
+            dt: d.dt,
+            n_steps: d.n_steps,
+            initial: d.initial,
+        };
+        p.validate().map_err(crate::error::refused)?;
+        Ok(p)
+    }
 }
 
 impl NetProblem {
@@ -484,9 +533,60 @@ impl NetProblem {
         Ok(p)
     }
 
+    /// The network.
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// The time step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The number of steps.
+    pub fn n_steps(&self) -> usize {
+        self.n_steps
+    }
+
+    /// The initial (area, flux) of every vessel, in the network's order (None: rest).
+    pub fn initial(&self) -> Option<&[(Vec<f64>, Vec<f64>)]> {
+        self.initial.as_deref()
+    }
+
+    /// This problem over another network (validated against the rest: the conditions'
+    /// coverage of the run, the initial state's shape).
+    pub fn with_network(mut self, network: Network) -> Result<NetProblem> {
+        self.network = network;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// This problem with another time step and step count.
+    pub fn with_time(mut self, dt: f64, n_steps: usize) -> Result<NetProblem> {
+        self.dt = dt;
+        self.n_steps = n_steps;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// This problem with `n_steps` steps.
+    pub fn with_n_steps(self, n_steps: usize) -> Result<NetProblem> {
+        let dt = self.dt;
+        self.with_time(dt, n_steps)
+    }
+
+    /// This problem from another initial state, one (area, flux) per vessel (None: rest).
+    pub fn with_initial(
+        mut self,
+        initial: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+    ) -> Result<NetProblem> {
+        self.initial = initial;
+        self.validate()?;
+        Ok(self)
+    }
+
     /// The network problem of a single-vessel problem (the vessel named `"vessel"`).
     pub fn from_problem(p: &Problem) -> Result<NetProblem> {
-        p.validate()?;
         let network = Network::single(
             "vessel",
             p.vessel.clone(),
@@ -506,24 +606,19 @@ impl NetProblem {
     }
 
     /// Check the time step, the step count, every condition's coverage of the run and the
-    /// initial state (the network checked itself when it was built).
-    pub fn validate(&self) -> Result<()> {
+    /// initial state (the network checked itself when it was built). Every way of making a
+    /// problem calls it, so the entry points do not.
+    pub(crate) fn validate(&self) -> Result<()> {
         validate_time(self.dt, self.n_steps)?;
         let net = &self.network;
         let nv = net.len();
-        let place = |v: usize, side: Side| {
-            if nv == 1 {
-                side.name().to_string()
-            } else {
-                format!("vessel '{}' {}", net.name(v), end_name(side))
-            }
-        };
-        // every condition's values first, then the samples' coverage of the run
+        // (the conditions' values were checked when the network was made)
         for &(v, side, ref c) in net.conditions() {
-            c.validate_values(&place(v, side), side == Side::Inlet)?;
-        }
-        for &(v, side, ref c) in net.conditions() {
-            c.validate_samples(&place(v, side), self.dt, self.n_steps)?;
+            c.validate_samples(
+                &condition_place(&net.spec.vessels, nv, v, side),
+                self.dt,
+                self.n_steps,
+            )?;
         }
         if let Some(init) = &self.initial {
             if init.len() != nv {
@@ -563,17 +658,12 @@ mod tests {
     use crate::model::Series;
 
     fn vessel(rho: f64) -> Vessel {
-        Vessel::new(
-            Mesh::uniform(0.0, 1.0, 4).unwrap(),
-            vec![1.0; 5],
-            vec![1e5; 5],
-            0.5,
-            1.0,
-            0.1,
-            rho,
-            0.0,
-        )
-        .unwrap()
+        Vessel::builder(Mesh::uniform(0.0, 1.0, 4).unwrap(), vec![1.0; 5])
+            .beta0(vec![1e5; 5])
+            .friction(0.1)
+            .density(rho)
+            .build()
+            .unwrap()
     }
 
     fn flux() -> Condition {
@@ -744,7 +834,7 @@ mod tests {
     fn a_windkessel_at_a_start_is_refused() {
         let wk =
             Condition::Windkessel(crate::model::Windkessel::new(1.0, 1e-3, 10.0, 0.0).unwrap());
-        let n = bif(
+        let e = bif(
             vec![Junction::new(
                 &["p"],
                 &["c1", "c2"],
@@ -756,8 +846,9 @@ mod tests {
                 ("c2", Condition::NonReflecting),
             ],
         )
-        .unwrap();
-        let e = NetProblem::new(n, 1e-4, 10, None).unwrap_err().to_string();
+        .unwrap_err()
+        .to_string();
+        // (refused by the network itself: it checks its conditions' values)
         assert!(
             e.contains("vessel 'p' start") && e.contains("outlet condition"),
             "{e}"

@@ -62,7 +62,11 @@ pub fn truth_problem(opts: &TruthOptions) -> Result<Problem> {
     let n = mesh.n_nodes();
     let a0 = vec![A0; n];
     let b0 = Vessel::beta0_from_beta(&a0, 1.0, BETA_TRUE);
-    let mut vessel = Vessel::new(mesh, a0, b0, opts.beta1, 1.0, KR, 1.0, 0.0)?;
+    let mut vessel = Vessel::builder(mesh, a0)
+        .beta0(b0)
+        .beta1(opts.beta1)
+        .friction(KR)
+        .build()?;
     if opts.beta1 == 0.5 {
         vessel.beta = Some(BETA_TRUE);
     }
@@ -153,7 +157,7 @@ pub fn estimation_problem(truth: &TruthData, beta: f64) -> Result<Problem> {
     let mesh = Mesh::uniform(0.5, 4.0, 128)?;
     let n = mesh.n_nodes();
     let a0 = vec![A0; n];
-    let vessel = Vessel::with_beta(mesh, a0, beta, 1.0, KR, 1.0, 0.0)?;
+    let vessel = Vessel::builder(mesh, a0).beta(beta).friction(KR).build()?;
     let inlet = Condition::Flux(Series::new(
         "inlet flux",
         truth.t.clone(),

@@ -121,7 +121,7 @@ pub fn identifiability<'py>(
         ProblemKind::Network(p) => {
             let qs = names
                 .iter()
-                .map(|n| Ok(NetParam::parse(&p.network, n)?))
+                .map(|n| Ok(NetParam::parse(p.network(), n)?))
                 .collect::<Result<Vec<_>>>()?;
             (p.clone(), qs)
         }

@@ -193,7 +193,7 @@ pub(crate) fn estimate<'py>(
             .map(|b| b.param.clone())
             .collect::<Vec<_>>(),
     )?;
-    let (sizes, names) = (names.sizes.clone(), names.names(&p.network));
+    let (sizes, names) = (names.sizes.clone(), names.names(p.network()));
     let k2 = kinds.clone();
     let r = detached(py, |interrupt| {
         let cb = core_callback(user, interrupt.clone(), names, sizes, k2);

@@ -344,8 +344,8 @@ pub(crate) fn simulate(py: Python<'_>, p: &NetProblem, every: usize) -> Result<P
 
 /// The pressure rows of every vessel of a trajectory (run with the GIL released).
 pub(crate) fn pressures_of(p: &NetProblem, tr: &NetTrajectory) -> tg1d_core::Result<Vec<Vec<f64>>> {
-    (0..p.network.len())
-        .map(|v| p.network.vessel(v).pressure_rows(&tr.area[v]))
+    (0..p.network().len())
+        .map(|v| p.network().vessel(v).pressure_rows(&tr.area[v]))
         .collect()
 }
 
@@ -356,7 +356,7 @@ pub(crate) fn net_simulation(
     tr: NetTrajectory,
     pressures: Vec<Vec<f64>>,
 ) -> Result<PyNetSimulation> {
-    let names: Vec<String> = p.network.names().map(String::from).collect();
+    let names: Vec<String> = p.network().names().map(String::from).collect();
     let mut vessels = Vec::with_capacity(names.len());
     for (v, pr) in pressures.into_iter().enumerate() {
         let one = tg1d_core::forward::Trajectory {
@@ -366,7 +366,7 @@ pub(crate) fn net_simulation(
             flux: tr.flux[v].clone(),
             n_nodes: tr.n_nodes[v],
         };
-        let sim = PySimulation::from_core(py, one, p.network.vessel(v).mesh().z().to_vec(), pr)?;
+        let sim = PySimulation::from_core(py, one, p.network().vessel(v).mesh().z().to_vec(), pr)?;
         vessels.push(Py::new(py, sim)?);
     }
     let steps: Vec<i64> = tr.steps.iter().map(|&s| s as i64).collect();
@@ -409,7 +409,7 @@ pub(crate) fn net_obs_of(
             "is an empty list -- give at least one tg1d.Observations",
         ));
     }
-    let net = &p.network;
+    let net = &p.network();
     let vessel_of = |k: usize, vessel: &Option<String>| -> Result<usize> {
         match vessel {
             Some(name) => net.index(name).ok_or_else(|| {
@@ -463,7 +463,7 @@ pub(crate) fn misfit(py: Python<'_>, p: &NetProblem, obs: &Bound<'_, PyAny>) -> 
 
 /// Every parameter name of a network problem, `"<vessel>.<name>"` in the network's order.
 pub(crate) fn all_names(p: &NetProblem) -> Vec<String> {
-    let net = &p.network;
+    let net = &p.network();
     let mut out = Vec::new();
     for v in 0..net.len() {
         for n in PARAM_NAMES {
@@ -479,7 +479,7 @@ pub(crate) fn all_names(p: &NetProblem) -> Vec<String> {
 }
 
 pub(crate) fn param_of(p: &NetProblem, name: &str) -> Result<(NetParam, Param)> {
-    let q = NetParam::parse(&p.network, name)?;
+    let q = NetParam::parse(p.network(), name)?;
     NetParamSet::new(p, std::slice::from_ref(&q))?;
     // (the shape kind: a factor is one scalar, shaped as a scalar parameter)
     let param = match &q {
@@ -512,7 +512,7 @@ pub(crate) fn gradient<'py>(
     }
     // the beta1 adjoints (a logarithm per node and step) only of the vessels asked for
     let qs: Vec<NetParam> = params.iter().map(|(q, _)| q.clone()).collect();
-    let beta1 = NetParamSet::new(p, &qs)?.beta1_vessels(p.network.len());
+    let beta1 = NetParamSet::new(p, &qs)?.beta1_vessels(p.network().len());
     let (m, g, stats): (Misfit, Vec<InputVector>, RunStats) = detached(py, |_| {
         adjoint::gradient_network_beta1(p, &refs(&obs), budget, &beta1)
     })?;

@@ -222,10 +222,10 @@ pub(crate) fn periodic(
         let ProblemKind::Single(p0) = &pp.kind else {
             unreachable!("single")
         };
-        let mut p = p0.clone();
-        p.n_steps = next.n_steps;
-        p.initial_area = Some(init[0].0.clone());
-        p.initial_flux = Some(init[0].1.clone());
+        let p = p0
+            .clone()
+            .with_n_steps(next.n_steps())?
+            .with_initial(Some(init[0].clone()))?;
         let NetTrajectory {
             t,
             steps,
@@ -243,7 +243,7 @@ pub(crate) fn periodic(
         let sim = PySimulation::from_core(
             py,
             tr,
-            p.vessel.mesh().z().to_vec(),
+            p.vessel().mesh().z().to_vec(),
             pressures.into_iter().next().unwrap_or_default(),
         )?;
         (
@@ -254,7 +254,7 @@ pub(crate) fn periodic(
     } else {
         let d = PyDict::new(py);
         for (v, (a, q)) in init.iter().enumerate() {
-            d.set_item(next.network.name(v), pair(a, q)?)?;
+            d.set_item(next.network().name(v), pair(a, q)?)?;
         }
         let sim = net_simulation(py, &run.problem, run.last, pressures)?;
         (

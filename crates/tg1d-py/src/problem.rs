@@ -335,7 +335,7 @@ impl PyProblem {
     fn network(&self) -> Option<PyNetwork> {
         match &self.kind {
             ProblemKind::Network(p) => Some(PyNetwork {
-                inner: p.network.clone(),
+                inner: p.network().clone(),
             }),
             ProblemKind::Single(_) => None,
         }
@@ -353,12 +353,12 @@ impl PyProblem {
         };
         let (tr, pressure) = detached(py, |_| -> tg1d_core::Result<(Trajectory, Vec<f64>)> {
             let tr = forward::simulate(p, every)?;
-            let pressure = p.vessel.pressure_rows(&tr.area)?;
+            let pressure = p.vessel().pressure_rows(&tr.area)?;
             Ok((tr, pressure))
         })?;
         Ok(Py::new(
             py,
-            PySimulation::from_core(py, tr, p.vessel.mesh().z().to_vec(), pressure)?,
+            PySimulation::from_core(py, tr, p.vessel().mesh().z().to_vec(), pressure)?,
         )?
         .into_any())
     }
@@ -535,31 +535,31 @@ impl PyProblem {
     #[getter]
     fn vessel(&self) -> Result<PyVessel> {
         Ok(PyVessel {
-            inner: self.single("Problem.vessel")?.vessel.clone(),
+            inner: self.single("Problem.vessel")?.vessel().clone(),
         })
     }
     /// the inlet condition (single-vessel problems)
     #[getter]
     fn inlet(&self, py: Python<'_>) -> Result<Py<PyAny>> {
-        condition_to_py(py, &self.single("Problem.inlet")?.inlet)
+        condition_to_py(py, self.single("Problem.inlet")?.inlet())
     }
     /// the outlet condition (single-vessel problems)
     #[getter]
     fn outlet(&self, py: Python<'_>) -> Result<Py<PyAny>> {
-        condition_to_py(py, &self.single("Problem.outlet")?.outlet)
+        condition_to_py(py, self.single("Problem.outlet")?.outlet())
     }
     #[getter]
     fn dt(&self) -> f64 {
         match &self.kind {
-            ProblemKind::Single(p) => p.dt,
-            ProblemKind::Network(p) => p.dt,
+            ProblemKind::Single(p) => p.dt(),
+            ProblemKind::Network(p) => p.dt(),
         }
     }
     #[getter]
     fn n_steps(&self) -> usize {
         match &self.kind {
-            ProblemKind::Single(p) => p.n_steps,
-            ProblemKind::Network(p) => p.n_steps,
+            ProblemKind::Single(p) => p.n_steps(),
+            ProblemKind::Network(p) => p.n_steps(),
         }
     }
     /// `n_steps * dt`
@@ -572,7 +572,7 @@ impl PyProblem {
     fn z<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArrayDyn<f64>>> {
         Ok(arr1(
             py,
-            self.single("Problem.z")?.vessel.mesh().z().to_vec(),
+            self.single("Problem.z")?.vessel().mesh().z().to_vec(),
         ))
     }
     /// None (rest state) or `(area, flux)`; for a network a dict name -> (area, flux)
@@ -581,15 +581,15 @@ impl PyProblem {
         let pair =
             |a: &[f64], q: &[f64]| PyTuple::new(py, [arr1(py, a.to_vec()), arr1(py, q.to_vec())]);
         match &self.kind {
-            ProblemKind::Single(p) => match (&p.initial_area, &p.initial_flux) {
+            ProblemKind::Single(p) => match (&p.initial_area(), &p.initial_flux()) {
                 (Some(a), Some(q)) => Ok(Some(pair(a, q)?.into_any())),
                 _ => Ok(None),
             },
-            ProblemKind::Network(p) => match &p.initial {
+            ProblemKind::Network(p) => match &p.initial() {
                 Some(init) => {
                     let d = PyDict::new(py);
                     for (v, (a, q)) in init.iter().enumerate() {
-                        d.set_item(p.network.name(v), pair(a, q)?)?;
+                        d.set_item(p.network().name(v), pair(a, q)?)?;
                     }
                     Ok(Some(d.into_any()))
                 }
@@ -628,23 +628,23 @@ impl PyProblem {
             ProblemKind::Network(p) => {
                 return format!(
                     "Problem(Network({} vessels: {}), dt={:e}, n_steps={})",
-                    p.network.len(),
-                    p.network.names().collect::<Vec<_>>().join(", "),
-                    p.dt,
-                    p.n_steps
+                    p.network().len(),
+                    p.network().names().collect::<Vec<_>>().join(", "),
+                    p.dt(),
+                    p.n_steps()
                 )
             }
         };
         format!(
             "Problem({}, inlet={}, outlet={}, dt={:e}, n_steps={}{})",
             PyVessel {
-                inner: p.vessel.clone()
+                inner: p.vessel().clone()
             }
             .__repr__(),
-            p.inlet.kind(),
-            p.outlet.kind(),
-            p.dt,
-            p.n_steps,
+            p.inlet().kind(),
+            p.outlet().kind(),
+            p.dt(),
+            p.n_steps(),
             match self.memory_budget {
                 Some(b) => format!(", memory_budget={b}"),
                 None => String::new(),

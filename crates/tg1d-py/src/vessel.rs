@@ -1,15 +1,14 @@
 //! `tg1d.Vessel`: mesh, rest area, wall law and the other constants of one vessel.
 
-use crate::convert::{arr1, count_from, float_or, opt_float, owned, scalar_or_nodes, shaped, vec1};
+use crate::convert::{arr1, count_from, opt_float, owned, scalar_or_nodes, shaped, vec1};
 use crate::errors::{input_err, Result};
-use crate::pickling::{json_err, restorer, revalidate_vessel};
+use crate::pickling::{json_err, restorer};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use tg1d_core::mesh::Mesh;
 use tg1d_core::model::Vessel;
 
-/// Default friction `8 pi nu` with `nu = 0.03` (docs/model.md §7).
-pub const DEFAULT_FRICTION: f64 = 8.0 * std::f64::consts::PI * 0.03;
+pub use tg1d_core::model::DEFAULT_FRICTION;
 
 /// A compliant vessel: mesh, rest area `area0`, wall law (`beta`, or `beta0` and `beta1`),
 /// Coriolis coefficient, friction, density and external pressure (CGS units).
@@ -84,12 +83,6 @@ impl PyVessel {
     ) -> Result<Self> {
         let length = opt_float(length, "length")?;
         let start = opt_float(start, "start")?;
-        let beta = opt_float(beta, "beta")?;
-        let beta1 = float_or(beta1, "beta1", 0.5)?;
-        let alpha = float_or(alpha, "alpha", 1.0)?;
-        let friction = float_or(friction, "friction", DEFAULT_FRICTION)?;
-        let density = float_or(density, "density", 1.0)?;
-        let external_pressure = float_or(external_pressure, "external_pressure", 0.0)?;
         let mesh = build_mesh(length, n_elements, start, nodes)?;
         let n = mesh.n_nodes();
         let area0 = area0.filter(|a| !a.is_none()).ok_or_else(|| {
@@ -98,44 +91,33 @@ impl PyVessel {
                 format!("is missing -- give the rest area: a float or an array of shape ({n},)"),
             )
         })?;
-        let a0 = scalar_or_nodes(area0, "area0", n)?;
-        let beta0 = beta0.filter(|b| !b.is_none());
-        let inner = match (beta, beta0) {
-            (Some(_), Some(_)) => {
-                return Err(input_err(
-                    "beta, beta0",
-                    "both were given -- give exactly one: beta (the paper's eq. 6, beta0 = 2 rho A0 beta, beta1 = 0.5) \
-                     or beta0 (a float or one value per node)",
-                ))
-            }
-            (None, None) => {
-                return Err(input_err(
-                    "beta, beta0",
-                    "neither was given -- give exactly one: beta (the paper's eq. 6, beta0 = 2 rho A0 beta, beta1 = 0.5) \
-                     or beta0 (a float or one value per node)",
-                ))
-            }
-            (Some(b), None) => {
-                if beta1 != 0.5 {
-                    return Err(input_err(
-                        "beta1",
-                        format!(
-                            "is {beta1} but a vessel built from beta has beta1 = 0.5 (eq. 6) -- drop beta1, \
-                             or give beta0 = 2 * density * area0 * beta together with beta1"
-                        ),
-                    ));
-                }
-                Vessel::with_beta(mesh, a0, b, alpha, friction, density, external_pressure)?
-            }
-            (None, Some(b0)) => {
-                let b0 = scalar_or_nodes(b0, "beta0", n)?;
-                Vessel::new(mesh, a0, b0, beta1, alpha, friction, density, external_pressure)?
-            }
-        };
-        let inner = match wall_viscosity.filter(|g| !g.is_none()) {
-            Some(g) => inner.with_wall_viscosity(scalar_or_nodes(g, "wall_viscosity", n)?)?,
-            None => inner,
-        };
+        // (conversion only: the defaults and the rules are the core's `VesselBuilder`)
+        let mut b = Vessel::builder(mesh, scalar_or_nodes(area0, "area0", n)?);
+        if let Some(x) = opt_float(beta, "beta")? {
+            b = b.beta(x);
+        }
+        if let Some(b0) = beta0.filter(|b| !b.is_none()) {
+            b = b.beta0(scalar_or_nodes(b0, "beta0", n)?);
+        }
+        if let Some(x) = opt_float(beta1, "beta1")? {
+            b = b.beta1(x);
+        }
+        if let Some(x) = opt_float(alpha, "alpha")? {
+            b = b.alpha(x);
+        }
+        if let Some(x) = opt_float(friction, "friction")? {
+            b = b.friction(x);
+        }
+        if let Some(x) = opt_float(density, "density")? {
+            b = b.density(x);
+        }
+        if let Some(x) = opt_float(external_pressure, "external_pressure")? {
+            b = b.external_pressure(x);
+        }
+        if let Some(g) = wall_viscosity.filter(|g| !g.is_none()) {
+            b = b.wall_viscosity(scalar_or_nodes(g, "wall_viscosity", n)?);
+        }
+        let inner = b.build()?;
         Ok(PyVessel { inner })
     }
 
@@ -242,9 +224,7 @@ impl PyVessel {
     #[staticmethod]
     pub(crate) fn from_json(s: &str) -> Result<Self> {
         let v: Vessel = serde_json::from_str(s).map_err(|e| json_err("Vessel", e))?;
-        Ok(PyVessel {
-            inner: revalidate_vessel(v)?,
-        })
+        Ok(PyVessel { inner: v })
     }
     fn __reduce__<'py>(
         &self,

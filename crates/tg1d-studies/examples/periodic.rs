@@ -24,13 +24,13 @@ fn main() {
         }
     };
     let p = &m.problem;
-    let nodes: usize = (0..p.network.len())
-        .map(|v| p.network.vessel(v).mesh().n_nodes())
+    let nodes: usize = (0..p.network().len())
+        .map(|v| p.network().vessel(v).mesh().n_nodes())
         .sum();
     eprintln!(
         "{path}: {} vessels, {nodes} nodes, dt = {:.3e} s, {} steps per cycle of {} s",
-        p.network.len(),
-        p.dt,
+        p.network().len(),
+        p.dt(),
         m.steps_per_cycle,
         m.period
     );

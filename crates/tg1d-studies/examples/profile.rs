@@ -11,7 +11,7 @@ fn main() {
     let truth = truth_data(&TruthOptions::default()).unwrap();
     let p = estimation_problem(&truth, 2.2e5).unwrap();
     let o = observations(&truth, SAMPLINGS[0], None).unwrap();
-    let node_steps = (p.vessel.mesh().n_nodes() * p.n_steps) as f64;
+    let node_steps = (p.vessel().mesh().n_nodes() * p.n_steps()) as f64;
     let time = |f: &dyn Fn()| {
         let t0 = std::time::Instant::now();
         f();

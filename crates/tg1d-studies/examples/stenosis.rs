@@ -92,7 +92,12 @@ fn true_fields(z: &[f64]) -> (Vec<f64>, Vec<f64>) {
 }
 
 fn problem(a0: Vec<f64>, b0: Vec<f64>) -> Problem {
-    let v = Vessel::new(mesh(), a0, b0, 0.5, 1.0, KR, RHO, 0.0).expect("vessel");
+    let v = Vessel::builder(mesh(), a0)
+        .beta0(b0)
+        .friction(KR)
+        .density(RHO)
+        .build()
+        .expect("vessel");
     let t: Vec<f64> = (0..=N_STEPS).map(|k| k as f64 * DT).collect();
     let q: Vec<f64> = t
         .iter()
@@ -342,7 +347,7 @@ fn analyze_directions(
 /// The nodal fields in relative units: directions `A0_REF e_i` (the rest initial state tied to
 /// A0) and `beta0_REF e_i`.
 fn nodal_basis(p: &Problem) -> Vec<(String, InputVector)> {
-    let n = p.vessel.mesh().n_nodes();
+    let n = p.vessel().mesh().n_nodes();
     let mut dirs = Vec::with_capacity(2 * n);
     for i in 0..n {
         let mut d = InputVector::zeros_for(p);
@@ -377,8 +382,8 @@ fn smoothness_hessian(n: usize, gamma: f64) -> nalgebra::DMatrix<f64> {
 /// Hat functions on `k + 1` equally spaced knots over the vessel, for A0 (with the rest initial
 /// state tied to it) and for beta0: directions `d input / d c_m` of `A0 = sum c_m phi_m`.
 fn coarse_basis(p: &Problem, k: usize) -> Vec<(String, InputVector)> {
-    let z = p.vessel.mesh().z();
-    let (z0, len) = (z[0], p.vessel.mesh().length());
+    let z = p.vessel().mesh().z();
+    let (z0, len) = (z[0], p.vessel().mesh().length());
     let hat = |m: usize, zz: f64| -> f64 {
         (1.0 - ((zz - z0) / len * k as f64 - m as f64).abs()).max(0.0)
     };
@@ -610,10 +615,10 @@ fn main() {
         for name in ["stiffness", "beta1", "alpha", "friction"] {
             let mut d = InputVector::zeros_for(est);
             match name {
-                "stiffness" => d.beta0 = est.vessel.beta0().to_vec(),
-                "beta1" => d.beta1 = est.vessel.beta1(),
-                "alpha" => d.alpha = est.vessel.alpha(),
-                _ => d.kr = est.vessel.kr(),
+                "stiffness" => d.beta0 = est.vessel().beta0().to_vec(),
+                "beta1" => d.beta1 = est.vessel().beta1(),
+                "alpha" => d.alpha = est.vessel().alpha(),
+                _ => d.kr = est.vessel().kr(),
             }
             dirs.push((name.to_string(), d));
         }

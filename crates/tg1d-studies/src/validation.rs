@@ -764,9 +764,9 @@ impl ModelOptions {
 /// Which wall parameterization the vessel is built with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum WallKind {
-    /// the paper's scalar `beta` (`Vessel::with_beta`, parameter [`Param::Beta`])
+    /// the paper's scalar `beta` (`VesselBuilder::beta`, parameter [`Param::Beta`])
     Beta,
-    /// `beta0` per node (`Vessel::new`, parameter [`Param::Beta0`])
+    /// `beta0` per node (`VesselBuilder::beta0`, parameter [`Param::Beta0`])
     Beta0,
 }
 
@@ -800,10 +800,20 @@ pub fn build_problem(data: &CaseData, opts: &ModelOptions, wall: WallKind) -> Re
     let a0 = vec![p.area0(); n];
     let kr = p.friction(opts.zeta);
     let vessel = match wall {
-        WallKind::Beta => Vessel::with_beta(mesh, a0, p.beta(), opts.alpha, kr, p.rho, p.pd)?,
-        WallKind::Beta0 => {
-            Vessel::new(mesh, a0, vec![p.beta0; n], 0.5, opts.alpha, kr, p.rho, p.pd)?
-        }
+        WallKind::Beta => Vessel::builder(mesh, a0)
+            .beta(p.beta())
+            .alpha(opts.alpha)
+            .friction(kr)
+            .density(p.rho)
+            .external_pressure(p.pd)
+            .build()?,
+        WallKind::Beta0 => Vessel::builder(mesh, a0)
+            .beta0(vec![p.beta0; n])
+            .alpha(opts.alpha)
+            .friction(kr)
+            .density(p.rho)
+            .external_pressure(p.pd)
+            .build()?,
     };
     // inflow sampled at every step of one period (exact at the steps: no interpolation error
     // from the Series)
@@ -959,7 +969,7 @@ pub fn errors(model: &Cycle, reference: &Cycle) -> Result<Errors> {
 pub fn model_cycle(problem: &Problem, tr: &Trajectory) -> Cycle {
     let n = tr.n_nodes;
     let mid = (n - 1) / 2;
-    let v = &problem.vessel;
+    let v = &problem.vessel();
     let pr = |i: usize, a: f64| {
         v.pext() + tg1d_core::wall_law::psi(a, v.a0()[i], v.beta0()[i], v.beta1())
     };
@@ -1110,7 +1120,7 @@ pub fn periodic_start(
         tol_mmhg: None,
         rtol: Some(opts.tol),
         max_cycles: opts.max_cycles,
-        every: Some(problem.n_steps),
+        every: Some(problem.n_steps()),
         require_converged: false,
     };
     let run = run_to_periodic(problem, &popts)?;
@@ -1295,7 +1305,7 @@ pub fn observations_3d(
     every: usize,
 ) -> Result<Observations> {
     let per = data.params.period;
-    let mid = problem.vessel.mesh().z()[(problem.vessel.mesh().n_nodes() - 1) / 2];
+    let mid = problem.vessel().mesh().z()[(problem.vessel().mesh().n_nodes() - 1) / 2];
     let phase = data.phase_of_3d();
     let mut rows: Vec<(f64, f64, f64)> = (0..phase.len())
         .step_by(every.max(1))
@@ -1309,7 +1319,7 @@ pub fn observations_3d(
         .collect();
     rows.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
     // snap the instants to the steps (they are whole milliseconds)
-    let dt = problem.dt;
+    let dt = problem.dt();
     let t: Vec<f64> = rows.iter().map(|r| (r.0 / dt).round() * dt).collect();
     let p: Vec<f64> = rows.iter().map(|r| r.1).collect();
     let q: Vec<f64> = rows.iter().map(|r| r.2).collect();
@@ -1334,11 +1344,11 @@ fn params_of(opts: &CalibrationOptions) -> Vec<Param> {
 /// The estimation window: `warmup + 1` cycles from the given start.
 fn window(base: &Problem, start: (Vec<f64>, Vec<f64>), cycles: usize) -> Result<Problem> {
     Problem::new(
-        base.vessel.clone(),
-        base.inlet.clone(),
-        base.outlet.clone(),
-        base.dt,
-        base.n_steps * cycles,
+        base.vessel().clone(),
+        base.inlet().clone(),
+        base.outlet().clone(),
+        base.dt(),
+        base.n_steps() * cycles,
         Some(start),
     )
 }

@@ -34,17 +34,11 @@ const H: f64 = 4.0 / 128.0;
 const GAMMA_33: f64 = 7.64;
 
 fn problem(a0: Vec<f64>, b0: Vec<f64>) -> Problem {
-    let v = Vessel::new(
-        Mesh::uniform(0.5, 4.0, 128).unwrap(),
-        a0,
-        b0,
-        0.5,
-        1.0,
-        8.0 * PI * 0.03,
-        1.0,
-        0.0,
-    )
-    .unwrap();
+    let v = Vessel::builder(Mesh::uniform(0.5, 4.0, 128).unwrap(), a0)
+        .beta0(b0)
+        .friction(8.0 * PI * 0.03)
+        .build()
+        .unwrap();
     let t: Vec<f64> = (0..=N_STEPS).map(|k| k as f64 * 1e-5).collect();
     let q: Vec<f64> = t
         .iter()

@@ -14,12 +14,12 @@ use tg1d_core::Tg1dError;
 /// Does the problem have the parameter (the documented rules, written out)?
 pub fn applicable(name: &str, p: &Problem) -> bool {
     match name {
-        "beta" => p.vessel.beta().is_some(),
-        "beta0" | "beta1" => p.vessel.beta().is_none(),
+        "beta" => p.vessel().beta().is_some(),
+        "beta0" | "beta1" => p.vessel().beta().is_none(),
         "area0" | "alpha" | "friction" => true,
-        "inlet" => p.inlet.series().is_some(),
-        "outlet" => p.outlet.series().is_some(),
-        "r1" | "c" | "r2" => matches!(p.outlet, Condition::Windkessel(_)),
+        "inlet" => p.inlet().series().is_some(),
+        "outlet" => p.outlet().series().is_some(),
+        "r1" | "c" | "r2" => matches!(p.outlet(), Condition::Windkessel(_)),
         _ => Param::parse(name).and_then(|q| q.size(p)).is_ok(),
     }
 }

@@ -321,22 +321,27 @@ pub fn build_vessel(s: &VesselSpec, mesh: Mesh) -> Result<Vessel, Tg1dError> {
         .collect();
     if s.with_beta {
         // c^2 = A0 beta at rest
-        Vessel::with_beta(
-            mesh,
-            a0,
-            s.c_ref * s.c_ref / s.a_ref,
-            s.alpha,
-            s.kr,
-            s.rho,
-            s.pext,
-        )
+        Vessel::builder(mesh, a0)
+            .beta(s.c_ref * s.c_ref / s.a_ref)
+            .alpha(s.alpha)
+            .friction(s.kr)
+            .density(s.rho)
+            .external_pressure(s.pext)
+            .build()
     } else {
         let b_ref = s.rho * s.c_ref * s.c_ref / s.beta1;
         let b0: Vec<f64> = field(s.b_kind, n, &mut rng, &z)
             .iter()
             .map(|f| b_ref * f)
             .collect();
-        Vessel::new(mesh, a0, b0, s.beta1, s.alpha, s.kr, s.rho, s.pext)
+        Vessel::builder(mesh, a0)
+            .beta0(b0)
+            .beta1(s.beta1)
+            .alpha(s.alpha)
+            .friction(s.kr)
+            .density(s.rho)
+            .external_pressure(s.pext)
+            .build()
     }
 }
 
@@ -415,10 +420,10 @@ pub fn build_condition(
 }
 
 pub fn build_observations(s: &ObsSpec, p: &Problem) -> Result<Observations, Tg1dError> {
-    let v = &p.vessel;
+    let v = &p.vessel();
     let z = v.mesh().z();
     let (z0, z1) = (z[0], z[z.len() - 1]);
-    let t_end = p.dt * p.n_steps as f64;
+    let t_end = p.dt() * p.n_steps() as f64;
     let mut rng = Rng::new(s.seed);
     let mut zs: Vec<f64> = (0..s.nz).map(|_| z0 + (z1 - z0) * rng.uniform()).collect();
     if s.nz > 1 {
@@ -432,7 +437,7 @@ pub fn build_observations(s: &ObsSpec, p: &Problem) -> Result<Observations, Tg1d
         ts[1] = t_end; // the last step
     }
     if s.t_outside {
-        ts[0] = 1.5 * t_end + p.dt;
+        ts[0] = 1.5 * t_end + p.dt();
     }
     let a_ref = v.a0().iter().sum::<f64>() / v.a0().len() as f64;
     let c_ref = rest_speeds(v).iter().fold(0.0f64, |m, c| m.max(*c));
@@ -505,7 +510,7 @@ pub fn build_observations(s: &ObsSpec, p: &Problem) -> Result<Observations, Tg1d
 pub fn random_direction(p: &Problem, seed: u64) -> InputVector {
     let mut rng = Rng::new(seed);
     let mut d = InputVector::zeros_for(p);
-    let v = &p.vessel;
+    let v = &p.vessel();
     let n = v.mesh().n_nodes();
     d.a0 = (0..n).map(|i| 1e-2 * v.a0()[i] * rng.sym()).collect();
     d.beta0 = (0..n).map(|i| 1e-2 * v.beta0()[i] * rng.sym()).collect();
@@ -517,14 +522,14 @@ pub fn random_direction(p: &Problem, seed: u64) -> InputVector {
             s.v().iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300)
         })
     };
-    let (si, so) = (scale(&p.inlet), scale(&p.outlet));
+    let (si, so) = (scale(&p.inlet()), scale(&p.outlet()));
     d.inlet = (0..d.inlet.len()).map(|_| 1e-2 * si * rng.sym()).collect();
     d.outlet = (0..d.outlet.len()).map(|_| 1e-2 * so * rng.sym()).collect();
     let (a, _) = p.initial_state();
     let c = rest_speeds(v);
     d.initial_area = (0..n).map(|i| 1e-3 * a[i] * rng.sym()).collect();
     d.initial_flux = (0..n).map(|i| 1e-3 * a[i] * c[i] * rng.sym()).collect();
-    if let Condition::Windkessel(w) = &p.outlet {
+    if let Condition::Windkessel(w) = &p.outlet() {
         d.windkessel = vec![
             1e-2 * w.r1 * rng.sym(),
             1e-2 * w.c * rng.sym(),

@@ -36,7 +36,7 @@ fn check_determinism(c: &Case, t: &mut Tally) {
         return;
     };
     let p = b.problem;
-    let n = p.vessel.mesh().n_nodes();
+    let n = p.vessel().mesh().n_nodes();
     let ex = |w: &str| format!("{w}; case {c:?}");
     // simulate
     let s1 = catch(|| simulate(&p, 1));
@@ -64,11 +64,11 @@ fn check_determinism(c: &Case, t: &mut Tally) {
     // gradient: twice without a budget, then with budgets from the minimum to unlimited
     let g1 = catch(|| gradient(&p, &obs, None));
     let g2 = catch(|| gradient(&p, &obs, None));
-    let lo = budget_minimum(&p, &obs).unwrap_or_else(|| min_budget(n, p.n_steps));
+    let lo = budget_minimum(&p, &obs).unwrap_or_else(|| min_budget(n, p.n_steps()));
     let budgets = [
         lo,
         lo + 3 * state_bytes(n),
-        lo + (p.n_steps / 2 + 1) * state_bytes(n),
+        lo + (p.n_steps() / 2 + 1) * state_bytes(n),
         usize::MAX,
     ];
     match (&g1, &g2) {

@@ -1,9 +1,11 @@
-//! Problems, observations and directions edited after validation (their fields are public).
+//! Problems, observations and directions changed after validation: what stays editable (a
+//! tangent direction's public fields) must be refused by the entry points, and the changes
+//! the constructors allow must run.
 
 use tg1d_core::adjoint::{gradient, misfit, tangent, InputVector};
 use tg1d_core::forward::simulate;
 use tg1d_core::history::state_bytes;
-use tg1d_core::model::{Condition, Problem, Windkessel};
+use tg1d_core::model::{Condition, Problem};
 use tg1d_core::observe::{Misfit, Observations};
 use tg1d_core::optim::{estimate, Bounds, EstimateOptions, EstimateResult, GlobalSearch};
 use tg1d_core::params::Param;
@@ -48,128 +50,16 @@ fn edit(
     }
 }
 
-fn wk_mut(c: &mut Condition) -> &mut Windkessel {
-    match c {
-        Condition::Windkessel(w) => w,
-        _ => panic!("no Windkessel"),
-    }
-}
-
 fn edits() -> Vec<Edit> {
     use Target::*;
     const NAN: f64 = f64::NAN;
     const INF: f64 = f64::INFINITY;
     vec![
-        // lengths (checked by forward::Setup::new)
-        edit(
-            "initial area short",
-            0,
-            Problem,
-            true,
-            &["initial area"],
-            |p, _, _| p.initial_area = Some(vec![0.8; 3]),
-        ),
-        edit(
-            "initial flux long",
-            0,
-            Problem,
-            true,
-            &["initial flux"],
-            |p, _, _| p.initial_flux.as_mut().unwrap().push(0.0),
-        ),
-        // vessel values: none. A Vessel's fields are private since every way to make one
-        // validates them (new, with_beta, with_wall_viscosity, set_area0, deserialization), so
-        // they cannot be edited into an invalid state (`regressions.rs`
-        // `vessels_cannot_be_edited_into_an_invalid_state`).
-        // run
-        edit("dt zero", 0, Problem, true, &["dt"], |p, _, _| p.dt = 0.0),
-        edit("dt NaN", 0, Problem, true, &["dt"], |p, _, _| p.dt = NAN),
-        edit("dt infinite", 0, Problem, true, &["dt"], |p, _, _| {
-            p.dt = INF
-        }),
-        edit("n_steps zero", 0, Problem, true, &["n_steps"], |p, _, _| {
-            p.n_steps = 0
-        }),
-        edit(
-            "n_steps beyond the samples",
-            0,
-            Problem,
-            true,
-            &["inlet"],
-            |p, _, _| p.n_steps *= 3,
-        ),
-        // initial state values (reported as a state error at step 0)
-        edit(
-            "initial area NaN",
-            0,
-            Problem,
-            true,
-            &["initial area", "node 3"],
-            |p, _, _| p.initial_area.as_mut().unwrap()[3] = NAN,
-        ),
-        edit(
-            "initial area negative",
-            0,
-            Problem,
-            true,
-            &["initial area", "node 3"],
-            |p, _, _| p.initial_area.as_mut().unwrap()[3] = -0.1,
-        ),
-        edit(
-            "initial flux infinite",
-            0,
-            Problem,
-            true,
-            &["initial flux", "node 3"],
-            |p, _, _| p.initial_flux.as_mut().unwrap()[3] = INF,
-        ),
-        // boundary samples: none. A Series' samples are private since every way to make one
-        // validates them (new, with_values, with_periodic, deserialization), so they cannot be
-        // edited into an invalid state (`regressions.rs`
-        // `boundary_samples_edited_after_validation_are_refused_by_the_run` edits their JSON).
-        // Windkessel
-        edit(
-            "Windkessel r2 zero",
-            1,
-            Problem,
-            true,
-            &["r2"],
-            |p, _, _| wk_mut(&mut p.outlet).r2 = 0.0,
-        ),
-        edit(
-            "Windkessel compliance negative",
-            1,
-            Problem,
-            true,
-            &["windkessel c", "compliance"],
-            |p, _, _| wk_mut(&mut p.outlet).c = -1e-5,
-        ),
-        edit(
-            "Windkessel r1 negative",
-            1,
-            Problem,
-            true,
-            &["r1"],
-            |p, _, _| wk_mut(&mut p.outlet).r1 = -100.0,
-        ),
-        edit(
-            "Windkessel p_out NaN",
-            1,
-            Problem,
-            true,
-            &["p_out"],
-            |p, _, _| wk_mut(&mut p.outlet).p_out = NAN,
-        ),
-        edit(
-            "Windkessel moved to the inlet",
-            1,
-            Problem,
-            true,
-            &["inlet"],
-            |p, _, _| {
-                p.inlet = p.outlet.clone();
-            },
-        ),
+        // problems: none. A Problem's fields are private since every way to make one validates
+        // it (new, with_vessel, with_conditions, with_time, with_n_steps, with_initial,
+        // deserialization), so it cannot be edited into an invalid state (`regressions.rs`
+        // `problems_cannot_be_edited_into_an_invalid_state` edits its JSON); nor can its vessel,
+        // its boundary samples or (inside it) its Windkessel values.
         // observations: none. Their fields are private since every way to make them validates
         // (new, with_pressure, with_clinical, with_weights_scaled, deserialization),
         // so they cannot be edited into an invalid state (`regressions.rs`
@@ -213,8 +103,7 @@ fn edits() -> Vec<Edit> {
         ),
         // edits that stay valid: the entry points must run
         edit("rest initial state", 0, Problem, false, &[], |p, _, _| {
-            p.initial_area = None;
-            p.initial_flux = None;
+            *p = p.clone().with_initial(None).unwrap();
         }),
         edit(
             "samples made periodic",
@@ -223,10 +112,14 @@ fn edits() -> Vec<Edit> {
             false,
             &[],
             |p, _, _| {
-                let s = series_mut(&mut p.inlet)
+                let s = series_mut(&mut p.inlet().clone())
                     .with_periodic("inlet", true)
                     .unwrap();
-                *series_mut(&mut p.inlet) = s;
+                let outlet = p.outlet().clone();
+                *p = p
+                    .clone()
+                    .with_conditions(Condition::Flux(s), outlet)
+                    .unwrap();
             },
         ),
         edit(
@@ -317,9 +210,7 @@ fn estimate_problem(r: &EstimateResult) -> Option<String> {
 fn edit_bases() -> [(Problem, Observations); 3] {
     let p0 = tg1d_tests::small_problem(0.55, tg1d_tests::Ends::FluxPressure, 60);
     let p1 = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxWindkessel, 60);
-    let mut p2 = p0.clone();
-    p2.initial_area = None;
-    p2.initial_flux = None;
+    let p2 = p0.clone().with_initial(None).unwrap();
     let o = tg1d_tests::small_observations(&p0);
     [(p0, o.clone()), (p1, o.clone()), (p2, o)]
 }
@@ -352,12 +243,12 @@ fn run_edits() -> Vec<(
         }
         if e.target != Target::Dir {
             res.push(("misfit", outcome(catch(|| misfit(&p, &o)), misfit_problem)));
-            let n = p.vessel.mesh().n_nodes();
+            let n = p.vessel().mesh().n_nodes();
             for (name, b) in [
                 ("gradient", None),
                 (
                     "gradient (budget)",
-                    Some(2 * min_budget(n, p.n_steps) + 3 * state_bytes(n)),
+                    Some(2 * min_budget(n, p.n_steps()) + 3 * state_bytes(n)),
                 ),
             ] {
                 res.push((

@@ -185,8 +185,8 @@ fn check_estimate_case(c: &Case, s: &EstSpec, t: &mut Tally) {
             _ => Regularization::Identity(gamma),
         },
         memory_budget: if s.budget {
-            let n = p.vessel.mesh().n_nodes();
-            Some(min_budget(n, p.n_steps) + state_bytes(n))
+            let n = p.vessel().mesh().n_nodes();
+            Some(min_budget(n, p.n_steps()) + state_bytes(n))
         } else {
             None
         },

@@ -302,7 +302,7 @@ fn fuzz_vessel_new() {
         ),
     );
     let t = fuzz(
-        "fuzz Vessel::new",
+        "fuzz Vessel::builder().beta0()",
         30_000,
         12,
         strat,
@@ -311,18 +311,16 @@ fn fuzz_vessel_new() {
             let n = n_el + 1;
             let (a0, b0) = (make_field(n, &fa), make_field(n, &fb));
             let r = catch(|| {
-                Vessel::new(
-                    mesh.clone(),
-                    a0.clone(),
-                    b0.clone(),
-                    beta1,
-                    alpha,
-                    kr,
-                    rho,
-                    pext,
-                )
+                Vessel::builder(mesh.clone(), a0.clone())
+                    .beta0(b0.clone())
+                    .beta1(beta1)
+                    .alpha(alpha)
+                    .friction(kr)
+                    .density(rho)
+                    .external_pressure(pext)
+                    .build()
             });
-            t.result("Vessel::new", &r);
+            t.result("Vessel::builder().beta0()", &r);
             let expected = field_error("area0", &a0, n)
                 .or_else(|| field_error("beta0", &b0, n))
                 .or_else(|| positive_error("beta1", beta1))
@@ -340,27 +338,30 @@ fn fuzz_vessel_new() {
                 format!("n {n}, a0 {}, beta0 {}, beta1 {beta1}, alpha {alpha}, kr {kr}, rho {rho}, pext {pext}", dbg_short(&a0), dbg_short(&b0))
             };
             match (&r, &expected) {
-                (Err(p), _) => t.violation("Vessel::new panics", || format!("{p}: {}", ex())),
+                (Err(p), _) => t.violation("Vessel::builder().beta0() panics", || {
+                    format!("{p}: {}", ex())
+                }),
                 (Ok(Ok(v)), None) => {
                     if v.a0() != a0
                         || v.beta0() != b0
                         || v.beta().is_some()
                         || v.beta1().to_bits() != beta1.to_bits()
                     {
-                        t.violation("Vessel::new: fields not kept as given", ex);
+                        t.violation("Vessel::builder().beta0(): fields not kept as given", ex);
                     }
                 }
                 (Ok(Ok(_)), Some((k, _))) => t
-                    .violation("Vessel::new accepts invalid input", || {
+                    .violation("Vessel::builder().beta0() accepts invalid input", || {
                         format!("expected {k}: {}", ex())
                     }),
-                (Ok(Err(e)), None) => t.violation("Vessel::new refuses valid input", || {
-                    format!("{e}: {}", ex())
-                }),
+                (Ok(Err(e)), None) => t
+                    .violation("Vessel::builder().beta0() refuses valid input", || {
+                        format!("{e}: {}", ex())
+                    }),
                 (Ok(Err(e)), Some((k, key))) => {
                     if !names_it(e, k, &[key.clone()]) {
                         t.violation(
-                            "Vessel::new: the error does not name the first invalid argument",
+                            "Vessel::builder().beta0(): the error does not name the first invalid argument",
                             || format!("expected {k} ({key}), got {e}"),
                         );
                     }
@@ -384,7 +385,7 @@ fn fuzz_vessel_with_beta() {
         ),
     );
     let t = fuzz(
-        "fuzz Vessel::with_beta",
+        "fuzz Vessel::builder().beta()",
         30_000,
         13,
         strat,
@@ -392,9 +393,16 @@ fn fuzz_vessel_with_beta() {
             let mesh = Mesh::uniform(0.0, 1.0, n_el).unwrap();
             let n = n_el + 1;
             let a0 = make_field(n, &fa);
-            let r =
-                catch(|| Vessel::with_beta(mesh.clone(), a0.clone(), beta, alpha, kr, rho, pext));
-            t.result("Vessel::with_beta", &r);
+            let r = catch(|| {
+                Vessel::builder(mesh.clone(), a0.clone())
+                    .beta(beta)
+                    .alpha(alpha)
+                    .friction(kr)
+                    .density(rho)
+                    .external_pressure(pext)
+                    .build()
+            });
+            t.result("Vessel::builder().beta()", &r);
             let derived: Vec<f64> = a0.iter().map(|a| 2.0 * rho * a * beta).collect();
             let expected = positive_error("beta", beta)
                 .or_else(|| positive_error("density", rho))
@@ -416,33 +424,36 @@ fn fuzz_vessel_with_beta() {
                 )
             };
             match (&r, &expected) {
-                (Err(p), _) => t.violation("Vessel::with_beta panics", || format!("{p}: {}", ex())),
+                (Err(p), _) => t.violation("Vessel::builder().beta() panics", || {
+                    format!("{p}: {}", ex())
+                }),
                 (Ok(Ok(v)), None) => {
                     if v.a0() != a0
                         || v.beta() != Some(beta)
                         || v.beta1() != 0.5
                         || bits(&v.beta0()) != bits(&derived)
                     {
-                        t.violation("Vessel::with_beta: fields not as documented (beta0 = 2 rho A0 beta, beta1 = 1/2)", ex);
+                        t.violation("Vessel::builder().beta(): fields not as documented (beta0 = 2 rho A0 beta, beta1 = 1/2)", ex);
                     }
                 }
                 (Ok(Ok(_)), Some((k, _))) => t
-                    .violation("Vessel::with_beta accepts invalid input", || {
+                    .violation("Vessel::builder().beta() accepts invalid input", || {
                         format!("expected {k}: {}", ex())
                     }),
-                (Ok(Err(e)), None) => t.violation("Vessel::with_beta refuses valid input", || {
-                    format!("{e}: {}", ex())
-                }),
+                (Ok(Err(e)), None) => t
+                    .violation("Vessel::builder().beta() refuses valid input", || {
+                        format!("{e}: {}", ex())
+                    }),
                 (Ok(Err(e)), Some((k, key))) if k == "beta0 = 2 rho A0 beta" => {
                     // the caller gave beta and area0, each valid; their product overflows or
-                    // underflows. An error naming only `beta0` (an argument of Vessel::new the caller
+                    // underflows. An error naming only `beta0` (an argument of Vessel::builder().beta0() the caller
                     // never passed) does not tell what to change.
                     let m = e.to_string();
                     if !(m.contains("`beta`")
                         || m.contains("2 rho A0 beta")
                         || m.contains("2 rho area0 beta"))
                     {
-                        t.violation("Vessel::with_beta: 2 rho A0 beta out of range is reported as `beta0`, which the caller did not give", || {
+                        t.violation("Vessel::builder().beta(): 2 rho A0 beta out of range is reported as `beta0`, which the caller did not give", || {
                         format!("{}: {m}", ex())
                     });
                     }
@@ -451,7 +462,7 @@ fn fuzz_vessel_with_beta() {
                 (Ok(Err(e)), Some((k, key))) => {
                     if !names_it(e, k, &[key.clone()]) {
                         t.violation(
-                            "Vessel::with_beta: the error does not name the first invalid argument",
+                            "Vessel::builder().beta(): the error does not name the first invalid argument",
                             || format!("expected {k} ({key}), got {e}"),
                         );
                     }
@@ -751,7 +762,11 @@ fn fuzz_problem_new() {
         .iter()
         .map(|&n| {
             let m = Mesh::uniform(0.0, 1.0, n).unwrap();
-            Vessel::with_beta(m, vec![0.8; n + 1], 2e5, 1.0, 1.0, 1.0, 0.0).unwrap()
+            Vessel::builder(m, vec![0.8; n + 1])
+                .beta(2e5)
+                .friction(1.0)
+                .build()
+                .unwrap()
         })
         .collect();
     let initial = (
@@ -909,7 +924,7 @@ fn fuzz_problem_new() {
 #[test]
 fn fuzz_observations_new() {
     let p = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxPressure, 30);
-    let t_end = p.dt * p.n_steps as f64;
+    let t_end = p.dt() * p.n_steps() as f64;
     let pos = |lo: f64, hi: f64| prop_oneof![8 => lo..hi, 1 => wild_f64()];
     let strat = (
         (
@@ -1079,17 +1094,14 @@ fn fuzz_estimate_bounds() {
         let t_end = 5.0 * 2e-5;
         let q = Series::new("q", vec![0.0, t_end], vec![1.0, 3.0], false).unwrap();
         if wk {
-            let v = Vessel::new(
-                m,
-                vec![0.8, 0.75, 0.7, 0.72],
-                vec![3e5, 3.2e5, 3.1e5, 3e5],
-                0.55,
-                1.1,
-                0.8,
-                1.0,
-                10.0,
-            )
-            .unwrap();
+            let v = Vessel::builder(m, vec![0.8, 0.75, 0.7, 0.72])
+                .beta0(vec![3e5, 3.2e5, 3.1e5, 3e5])
+                .beta1(0.55)
+                .alpha(1.1)
+                .friction(0.8)
+                .external_pressure(10.0)
+                .build()
+                .unwrap();
             let w = Windkessel::new(1500.0, 3e-5, 2e4, 30.0).unwrap();
             Problem::new(
                 v,
@@ -1103,8 +1115,13 @@ fn fuzz_estimate_bounds() {
             )
             .unwrap()
         } else {
-            let v =
-                Vessel::with_beta(m, vec![0.8, 0.75, 0.7, 0.72], 2e5, 1.1, 0.8, 1.0, 10.0).unwrap();
+            let v = Vessel::builder(m, vec![0.8, 0.75, 0.7, 0.72])
+                .beta(2e5)
+                .alpha(1.1)
+                .friction(0.8)
+                .external_pressure(10.0)
+                .build()
+                .unwrap();
             let pr = Series::new("p", vec![0.0, t_end], vec![10.0, 500.0], false).unwrap();
             Problem::new(
                 v,

@@ -260,14 +260,14 @@ fn check_simulate(c: &Case, p: &Problem, r: &Caught<Trajectory>, t: &mut Tally) 
                     ex("")
                 });
             }
-            let n = p.vessel.mesh().n_nodes();
+            let n = p.vessel().mesh().n_nodes();
             if tr.area.len() != tr.steps.len() * n
                 || tr.flux.len() != tr.area.len()
                 || tr.t.len() != tr.steps.len()
             {
                 t.violation("simulate: trajectory shapes disagree", || ex(""));
             }
-            if tr.steps.last() != Some(&p.n_steps) {
+            if tr.steps.last() != Some(&p.n_steps()) {
                 t.violation("simulate: the last step is not kept", || ex(""));
             }
         }
@@ -283,9 +283,7 @@ fn check_simulate(c: &Case, p: &Problem, r: &Caught<Trajectory>, t: &mut Tally) 
                     ex(&format!("dt_max {dt_max:e}, dt {dt:e}"))
                 });
             } else if *step == 0 {
-                let mut q = p.clone();
-                q.dt = *dt_max;
-                q.n_steps = 1;
+                let q = p.clone().with_time(*dt_max, 1).unwrap();
                 if let Ok(Err(e @ Tg1dError::Cfl { step: 0, .. })) = catch(|| simulate(&q, 1)) {
                     t.violation(
                         "the dt a Cfl error suggests fails the CFL check at the same state",
@@ -299,19 +297,19 @@ fn check_simulate(c: &Case, p: &Problem, r: &Caught<Trajectory>, t: &mut Tally) 
     // a state error names a node of the mesh and a step of the run; a wall-law error the end
     // that has the pressure condition
     if let Ok(Err(e)) = r {
-        let n = p.vessel.mesh().n_nodes();
+        let n = p.vessel().mesh().n_nodes();
         let place_ok = match e {
             Tg1dError::NegativeArea { node, step, .. }
             | Tg1dError::NonFinite { node, step, .. }
             | Tg1dError::Supercritical { node, step, .. }
-            | Tg1dError::Cfl { node, step, .. } => *node < n && *step <= p.n_steps,
+            | Tg1dError::Cfl { node, step, .. } => *node < n && *step <= p.n_steps(),
             Tg1dError::WallLaw { place, step, .. } => {
                 let c = if *place == "inlet" {
-                    &p.inlet
+                    &p.inlet()
                 } else {
-                    &p.outlet
+                    &p.outlet()
                 };
-                matches!(c, Condition::Pressure(_)) && (1..=p.n_steps).contains(step)
+                matches!(c, Condition::Pressure(_)) && (1..=p.n_steps()).contains(step)
             }
             _ => true,
         };

@@ -13,7 +13,12 @@ use tg1d_tests::hardening::*;
 
 fn tiny() -> (Problem, Observations) {
     let m = Mesh::uniform(0.0, 2.0, 20).unwrap();
-    let v = Vessel::with_beta(m, vec![0.8; 21], 2e5, 1.1, 0.8, 1.0, 0.0).unwrap();
+    let v = Vessel::builder(m, vec![0.8; 21])
+        .beta(2e5)
+        .alpha(1.1)
+        .friction(0.8)
+        .build()
+        .unwrap();
     let s = Series::new("q", vec![0.0, 1.0], vec![1.0, 2.0], false).unwrap();
     let p = Problem::new(
         v,
@@ -124,6 +129,186 @@ fn boundary_samples_edited_after_validation_are_refused_by_the_run() {
     }
 }
 
+// A Problem's and a NetProblem's fields are private (every way to make one validates it): the
+// edits left are those of their serialized form, which deserialization validates, naming the
+// field; non-finite values (no JSON form) go through the `with_*` changes
+#[test]
+fn problems_cannot_be_edited_into_an_invalid_state() {
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let p = tg1d_tests::small_problem(0.55, tg1d_tests::Ends::FluxWindkessel, 60);
+    let p = p
+        .clone()
+        .with_initial(Some((
+            p.vessel().a0().iter().map(|a| 1.01 * a).collect(),
+            vec![0.1; p.vessel().mesh().n_nodes()],
+        )))
+        .unwrap();
+    assert_eq!(json_edited(&p, |_| {}).unwrap(), p);
+    let n_steps = p.n_steps();
+    let cases: Vec<(&str, Edit, &[&str])> = vec![
+        ("dt zero", Box::new(|j| j["dt"] = 0.0.into()), &["dt"]),
+        (
+            "dt negative",
+            Box::new(|j| j["dt"] = (-1e-4).into()),
+            &["dt"],
+        ),
+        (
+            "n_steps zero",
+            Box::new(|j| j["n_steps"] = 0.into()),
+            &["n_steps"],
+        ),
+        (
+            "n_steps beyond the samples",
+            Box::new(move |j| j["n_steps"] = (3 * n_steps).into()),
+            &["inlet", "samples cover"],
+        ),
+        (
+            "initial area one value short",
+            Box::new(|j| {
+                j["initial_area"].as_array_mut().unwrap().pop();
+            }),
+            &["initial area"],
+        ),
+        (
+            "initial flux one value long",
+            Box::new(|j| j["initial_flux"].as_array_mut().unwrap().push(0.0.into())),
+            &["initial flux"],
+        ),
+        (
+            "initial area negative",
+            Box::new(|j| j["initial_area"][3] = (-0.1).into()),
+            &["initial area", "node 3"],
+        ),
+        (
+            "initial area without the flux",
+            Box::new(|j| j["initial_flux"] = serde_json::Value::Null),
+            &["initial", "or neither"],
+        ),
+        (
+            "Windkessel r2 zero",
+            Box::new(|j| j["outlet"]["Windkessel"]["r2"] = 0.0.into()),
+            &["r2"],
+        ),
+        (
+            "Windkessel compliance negative",
+            Box::new(|j| j["outlet"]["Windkessel"]["c"] = (-1e-5).into()),
+            &["windkessel c"],
+        ),
+        (
+            "Windkessel r1 negative",
+            Box::new(|j| j["outlet"]["Windkessel"]["r1"] = (-100.0).into()),
+            &["r1"],
+        ),
+        (
+            "Windkessel moved to the inlet",
+            Box::new(|j| j["inlet"] = j["outlet"].clone()),
+            &["inlet", "outlet condition"],
+        ),
+        (
+            "vessel area0 negative",
+            Box::new(|j| j["vessel"]["a0"][2] = (-0.5).into()),
+            &["area0"],
+        ),
+    ];
+    for (label, f, says_what) in cases {
+        let e = json_edited(&p, |j| f(j)).expect_err(label);
+        for w in says_what {
+            assert!(e.contains(w), "{label}: {e}");
+        }
+    }
+    // non-finite values: refused by the changes, naming them
+    let a_nan = {
+        let mut a = p.vessel().a0().to_vec();
+        a[4] = f64::NAN;
+        a
+    };
+    let q0 = vec![0.0; a_nan.len()];
+    let wk = |r1: f64, c: f64, r2: f64, p_out: f64| {
+        Condition::Windkessel(tg1d_core::model::Windkessel { r1, c, r2, p_out })
+    };
+    for (label, r, name) in [
+        ("dt NaN", p.clone().with_time(f64::NAN, 10), "dt"),
+        ("dt infinite", p.clone().with_time(f64::INFINITY, 10), "dt"),
+        (
+            "initial area NaN",
+            p.clone().with_initial(Some((a_nan, q0))),
+            "initial area",
+        ),
+        (
+            "Windkessel p_out NaN",
+            p.clone()
+                .with_conditions(p.inlet().clone(), wk(100.0, 1e-5, 1e3, f64::NAN)),
+            "windkessel p_out",
+        ),
+        (
+            "Windkessel r2 infinite",
+            p.clone()
+                .with_conditions(p.inlet().clone(), wk(100.0, 1e-5, f64::INFINITY, 0.0)),
+            "windkessel r2",
+        ),
+    ] {
+        let e = r.expect_err(label);
+        assert!(
+            matches!(&e, Tg1dError::Input { name: n, .. } if n == name),
+            "{label}: {e:?}"
+        );
+    }
+    // a network problem: the same through its JSON, and the network's own values
+    let np = tg1d_tests::builders::random_network_with(7, 5, 2e-5, Some(0.5)).unwrap();
+    assert_eq!(json_edited(&np, |_| {}).unwrap(), np);
+    let nv = np.network().len();
+    let wk_outlet = np
+        .network()
+        .conditions()
+        .iter()
+        .position(|(_, _, c)| matches!(c, Condition::Windkessel(_)));
+    let mut ncases: Vec<(&str, Edit, &[&str])> = vec![
+        ("dt zero", Box::new(|j| j["dt"] = 0.0.into()), &["dt"]),
+        (
+            "n_steps zero",
+            Box::new(|j| j["n_steps"] = 0.into()),
+            &["n_steps"],
+        ),
+        (
+            "n_steps beyond the samples",
+            Box::new(|j| j["n_steps"] = 1_000_000.into()),
+            &["vessel 'v0' start", "samples cover"],
+        ),
+        (
+            "one initial state too few",
+            Box::new(move |j| {
+                j["initial"] =
+                    serde_json::to_value(vec![(vec![1.0; 3], vec![0.0; 3]); nv - 1]).unwrap()
+            }),
+            &["initial", "vessel states"],
+        ),
+    ];
+    if wk_outlet.is_some() {
+        ncases.push((
+            "a Windkessel's r2 zero",
+            Box::new(|j| {
+                for o in j["network"]["outlets"].as_array_mut().unwrap() {
+                    if let Some(w) = o[1].get_mut("Windkessel") {
+                        w["r2"] = 0.0.into();
+                        return;
+                    }
+                }
+            }),
+            &["r2", "vessel '"],
+        ));
+    }
+    for (label, f, says_what) in ncases {
+        let e = json_edited(&np, |j| f(j)).expect_err(label);
+        for w in says_what {
+            assert!(e.contains(w), "{label}: {e}");
+        }
+    }
+    assert!(
+        wk_outlet.is_some(),
+        "the random network has a Windkessel outlet"
+    );
+}
+
 // the vessel edits of `edited_inputs.rs`: the fields of a Vessel are private now, so the only
 // edits left are those of its serialized form, which deserialization validates (a non-finite
 // number has no JSON form: those go through the constructor)
@@ -131,7 +316,7 @@ fn boundary_samples_edited_after_validation_are_refused_by_the_run() {
 fn vessels_cannot_be_edited_into_an_invalid_state() {
     type Edit = Box<dyn Fn(&mut serde_json::Value)>;
     let (p, _) = tiny();
-    let v = p.vessel.clone();
+    let v = p.vessel().clone();
     let back = json_edited(&v, |_| {}).unwrap();
     assert_eq!(back, v);
     let set =
@@ -159,6 +344,20 @@ fn vessels_cannot_be_edited_into_an_invalid_state() {
         ("alpha negative", set("alpha", (-1.0).into()), "alpha"),
         ("friction negative", set("kr", (-5.0).into()), "friction"),
         ("density zero", set("rho", 0.0.into()), "density"),
+        // (this vessel is built from beta: beta0 and beta1 follow from it)
+        (
+            "beta0 of a beta vessel edited",
+            Box::new(|j| {
+                let b = j["beta0"][2].as_f64().unwrap();
+                j["beta0"][2] = (1.01 * b).into();
+            }),
+            "but a vessel built from beta",
+        ),
+        (
+            "beta1 of a beta vessel edited",
+            set("beta1", 0.55.into()),
+            "a vessel built from beta has beta1 = 1/2",
+        ),
         (
             "mesh of another size",
             Box::new(|j| {
@@ -181,7 +380,14 @@ fn vessels_cannot_be_edited_into_an_invalid_state() {
         x
     };
     let build = |a0: Vec<f64>, b0: Vec<f64>, b1: f64, al: f64, kr: f64, rho: f64, pext: f64| {
-        Vessel::new(v.mesh().clone(), a0, b0, b1, al, kr, rho, pext)
+        Vessel::builder(v.mesh().clone(), a0)
+            .beta0(b0)
+            .beta1(b1)
+            .alpha(al)
+            .friction(kr)
+            .density(rho)
+            .external_pressure(pext)
+            .build()
     };
     let (a0, b0) = (v.a0().to_vec(), v.beta0().to_vec());
     let (b1, al, kr, rho, pe) = (v.beta1(), v.alpha(), v.kr(), v.rho(), v.pext());
@@ -495,7 +701,10 @@ fn mesh_uniform_refuses_a_huge_element_count_and_never_blames_nodes() {
 fn vessel_with_beta_blames_beta_for_an_out_of_range_beta0() {
     let m = Mesh::uniform(0.0, 1.0, 4).unwrap();
     let e = must_refuse("Vessel::with_beta(area0 = 1e300, beta = 1e10)", || {
-        Vessel::with_beta(m.clone(), vec![1e300; 5], 1e10, 1.0, 0.0, 1.0, 0.0)
+        Vessel::builder(m.clone(), vec![1e300; 5])
+            .beta(1e10)
+            .friction(0.0)
+            .build()
     });
     let msg = e.to_string();
     assert!(
@@ -520,30 +729,23 @@ fn within<T: Send + 'static>(label: &str, secs: u64, f: impl FnOnce() -> T + Sen
 // formerly `bug_a_huge_n_steps_panics_instead_of_an_error`
 #[test]
 fn a_huge_n_steps_is_refused_promptly_not_a_panic() {
-    let (p, o) = tiny();
-    let mut q = p.clone();
-    q.inlet = Condition::NonReflecting;
-    q.n_steps = usize::MAX / 2;
-    let (q1, q2, q3, o2, o3) = (q.clone(), q.clone(), q.clone(), o.clone(), o.clone());
-    within("simulate", 20, move || {
-        must_refuse("simulate, n_steps = usize::MAX / 2", || {
-            simulate(&q1, 1).map(|_| ())
-        })
-    });
-    within("misfit", 20, move || {
-        must_refuse("misfit, n_steps = usize::MAX / 2", || misfit(&q2, &o2))
-    });
-    within("gradient", 20, move || {
-        must_refuse("gradient, n_steps = usize::MAX / 2", || {
-            gradient(&q3, &o3, None).map(|_| ())
+    let (p, _) = tiny();
+    // (a problem's fields are private: the step count is checked when the problem is made)
+    let q = p
+        .clone()
+        .with_conditions(Condition::NonReflecting, p.outlet().clone())
+        .unwrap();
+    within("Problem::with_n_steps", 20, move || {
+        must_refuse("Problem::with_n_steps(usize::MAX / 2)", || {
+            q.with_n_steps(usize::MAX / 2).map(|_| ())
         })
     });
     // Problem::new accepts the same n_steps with periodic samples
-    let s = series_mut(&mut p.inlet.clone())
+    let s = series_mut(&mut p.inlet().clone())
         .with_periodic("inlet", true)
         .unwrap();
     let q = Problem::new(
-        p.vessel.clone(),
+        p.vessel().clone(),
         Condition::Flux(s),
         Condition::NonReflecting,
         1e-5,
@@ -610,8 +812,10 @@ fn the_global_scan_stays_inside_the_bounds_when_hi_over_lo_overflows() {
         lo: vec![1e-309],
         hi: vec![10.0],
     }];
-    let mut q = p.clone();
-    q.vessel = q.vessel.with_friction(1.0).unwrap();
+    let q = p
+        .clone()
+        .with_vessel(p.vessel().clone().with_friction(1.0).unwrap())
+        .unwrap();
     let r = estimate(
         &q,
         &o,

@@ -1,7 +1,6 @@
 //! The validations without a test elsewhere (docs/validation.md lists every one).
 
 use tg1d_core::adjoint::{gradient, misfit, tangent, InputVector};
-use tg1d_core::forward::simulate;
 use tg1d_core::model::{Condition, Problem, Vessel, Windkessel};
 use tg1d_core::observe::Observations;
 use tg1d_core::optim::{estimate, Bounds, EstimateOptions, GlobalSearch, Regularization};
@@ -34,21 +33,35 @@ fn validation_of_vessels_built_from_beta_and_of_set_area0() {
     let (m, a0) = base_vessel(10);
     for beta in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         let e = refusal("with_beta beta", || {
-            Vessel::with_beta(m.clone(), a0.clone(), beta, 1.0, 0.0, 1.0, 0.0)
+            Vessel::builder(m.clone(), a0.clone())
+                .beta(beta)
+                .friction(0.0)
+                .build()
         });
         assert!(is_input(&e, "beta"), "{e:?}");
         says(&e, &["`beta`", "must be a finite number > 0"]);
     }
     let e = refusal("with_beta density", || {
-        Vessel::with_beta(m.clone(), a0.clone(), 2e5, 1.0, 0.0, -1.0, 0.0)
+        Vessel::builder(m.clone(), a0.clone())
+            .beta(2e5)
+            .friction(0.0)
+            .density(-1.0)
+            .build()
     });
     assert!(is_input(&e, "density"));
     let e = refusal("with_beta area0", || {
-        Vessel::with_beta(m.clone(), vec![0.8; 3], 2e5, 1.0, 0.0, 1.0, 0.0)
+        Vessel::builder(m.clone(), vec![0.8; 3])
+            .beta(2e5)
+            .friction(0.0)
+            .build()
     });
     assert!(is_input(&e, "area0"));
     says(&e, &["has 3 values but the mesh has 11 nodes"]);
-    let mut v = Vessel::with_beta(m.clone(), a0.clone(), 2e5, 1.0, 0.0, 1.0, 0.0).unwrap();
+    let mut v = Vessel::builder(m.clone(), a0.clone())
+        .beta(2e5)
+        .friction(0.0)
+        .build()
+        .unwrap();
     let e = refusal("set_area0 length", || v.clone().set_area0(vec![0.8; 12]));
     assert!(is_input(&e, "area0"));
     let mut bad = a0.clone();
@@ -76,7 +89,11 @@ fn validation_of_windkessels() {
     Windkessel::new(0.0, 1e-5, 1e4, 0.0).unwrap();
     // through Problem::new: a hand-built Windkessel is validated, and only an outlet may be one
     let (m, a0) = base_vessel(10);
-    let v = Vessel::with_beta(m, a0, 2e5, 1.0, 0.0, 1.0, 0.0).unwrap();
+    let v = Vessel::builder(m, a0)
+        .beta(2e5)
+        .friction(0.0)
+        .build()
+        .unwrap();
     let w = Windkessel {
         r1: 1e3,
         c: -1e-5,
@@ -110,41 +127,42 @@ fn validation_of_windkessels() {
 }
 
 #[test]
-fn validation_at_the_start_of_a_run_of_edited_problems() {
+fn validation_of_problems_changed_after_they_were_made() {
+    // (a problem's fields are private: each `with_*` change is checked against the rest)
     let p = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxPressure, 40);
-    let n = p.vessel.mesh().n_nodes();
-    for (label, name, f) in [
-        // (a vessel's field lengths cannot be edited: its fields are private)
+    let n = p.vessel().mesh().n_nodes();
+    type Change = Box<dyn Fn(Problem) -> tg1d_core::Result<Problem>>;
+    let ok_q = vec![0.0; n];
+    let ok_a = p.vessel().a0().to_vec();
+    let cases: Vec<(&str, &str, Change)> = vec![
         (
-            "Setup initial area length",
+            "initial area length",
             "initial area",
-            Box::new(|q: &mut Problem| q.initial_area = Some(vec![0.8; 2]))
-                as Box<dyn Fn(&mut Problem)>,
+            Box::new(move |q: Problem| q.with_initial(Some((vec![0.8; 2], ok_q.clone())))),
         ),
         (
-            "Setup initial flux length",
+            "initial flux length",
             "initial flux",
-            Box::new(|q: &mut Problem| q.initial_flux = Some(vec![0.0; 2])),
+            Box::new(move |q: Problem| q.with_initial(Some((ok_a.clone(), vec![0.0; 2])))),
         ),
-        ("Setup dt", "dt", Box::new(|q: &mut Problem| q.dt = -1.0)),
+        ("dt", "dt", Box::new(|q: Problem| q.with_time(-1.0, 40))),
         (
-            "Setup n_steps",
             "n_steps",
-            Box::new(|q: &mut Problem| q.n_steps = 0),
+            "n_steps",
+            Box::new(|q: Problem| q.with_n_steps(0)),
         ),
-    ] {
-        let mut q = p.clone();
-        f(&mut q);
-        let e = refusal(label, || simulate(&q, 1));
+    ];
+    for (label, name, f) in cases {
+        let e = refusal(label, || f(p.clone()));
         assert!(is_input(&e, name), "{label}: {e:?}");
         if name.contains("area") || name.contains("beta0") || name.contains("flux") {
             says(&e, &[&format!("mesh has {n} nodes")]);
         }
     }
     // more steps than the samples cover: a Data error naming the end, the time and the step
-    let mut q = p.clone();
-    q.n_steps *= 3;
-    let e = refusal("BcData coverage", || simulate(&q, 1));
+    let e = refusal("BcData coverage", || {
+        p.clone().with_n_steps(3 * p.n_steps())
+    });
     assert!(
         matches!(&e, Tg1dError::Data { name, .. } if name == "inlet flux"),
         "{e:?}"
@@ -299,7 +317,7 @@ fn validation_of_observations() {
     says(&e, &["finite and >= 0"]);
     // bound to a run: outside the vessel, outside the run
     let p = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxPressure, 40);
-    let t_end = p.dt * p.n_steps as f64;
+    let t_end = p.dt() * p.n_steps() as f64;
     let o = Observations::new(
         vec![0.5, 2.5],
         vec![0.0],
@@ -349,7 +367,7 @@ fn validation_of_observations() {
 #[test]
 fn validation_nan_data_are_missing_measurements() {
     let p = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxPressure, 60);
-    let t_end = p.dt * p.n_steps as f64;
+    let t_end = p.dt() * p.n_steps() as f64;
     let z = vec![0.3, 1.1, 1.7];
     let t: Vec<f64> = (0..5).map(|k| k as f64 * t_end / 4.0).collect();
     let a: Vec<f64> = (0..15).map(|k| 0.7 + 0.01 * k as f64).collect();
@@ -456,14 +474,21 @@ fn validation_of_parameter_names_and_values() {
         ],
     );
     let pb = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::PressureNonReflecting, 20);
-    let mut with_beta = pb.clone();
-    with_beta.vessel = {
-        let m = pb.vessel.mesh().clone();
+    let with_beta = {
+        let m = pb.vessel().mesh().clone();
         let n = m.n_nodes();
-        Vessel::with_beta(m, vec![0.8; n], 2e5, 1.05, 0.8, 1.0, 0.0).unwrap()
+        let v = Vessel::builder(m, vec![0.8; n])
+            .beta(2e5)
+            .alpha(1.05)
+            .friction(0.8)
+            .build()
+            .unwrap();
+        pb.clone()
+            .with_initial(None)
+            .unwrap()
+            .with_vessel(v)
+            .unwrap()
     };
-    with_beta.initial_area = None;
-    with_beta.initial_flux = None;
     let cases: [(&str, &Problem, Param, &[&str]); 7] = [
         (
             "beta on a beta0 vessel",
@@ -513,8 +538,10 @@ fn validation_of_parameter_names_and_values() {
         assert!(is_input(&e, par.name()), "{label}: {e:?}");
         says(&e, parts);
     }
-    let mut nr_in = pb.clone();
-    nr_in.inlet = Condition::NonReflecting;
+    let nr_in = pb
+        .clone()
+        .with_conditions(Condition::NonReflecting, pb.outlet().clone())
+        .unwrap();
     let e = refusal("inlet on a non-reflecting inlet", || {
         ParamSet::new(&nr_in, &[Param::Inlet])
     });
@@ -527,7 +554,7 @@ fn validation_of_parameter_names_and_values() {
     says(&e, &["name at least one parameter"]);
     // values out of the model's domain, and wrong lengths
     let set = ParamSet::new(&pb, &[Param::Alpha, Param::Friction, Param::Beta0]).unwrap();
-    let n = pb.vessel.mesh().n_nodes();
+    let n = pb.vessel().mesh().n_nodes();
     let e = refusal("theta length", || set.apply(&pb, &[1.0, 0.0]));
     says(&e, &["theta", &format!("has 2 values, expected {}", 2 + n)]);
     let mut th = set.get(&pb).unwrap();
@@ -557,7 +584,7 @@ fn validation_of_parameter_names_and_values() {
 fn validation_of_estimation_bounds_starts_and_options() {
     let p = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxPressure, 60);
     let o = tg1d_tests::small_observations(&p);
-    let n = p.vessel.mesh().n_nodes();
+    let n = p.vessel().mesh().n_nodes();
     let run = |b: Vec<Bounds>, x0: Option<Vec<f64>>, opts: EstimateOptions| {
         estimate(&p, &o, &b, x0, &opts, None)
     };

@@ -277,7 +277,6 @@ impl PowB1 for GeneralPow {
 impl Setup {
     /// Precompute what the stepper needs for `problem`.
     pub fn new(problem: &Problem) -> Result<Setup> {
-        problem.validate()?;
         let (a_init, q_init) = problem.initial_state();
         Setup::for_vessel(
             &problem.vessel,
@@ -933,7 +932,15 @@ mod tests {
         let mesh = Mesh::from_nodes(vec![0.0, 0.3, 0.55, 0.9, 1.2]).unwrap();
         let a0 = vec![0.8, 0.75, 0.6, 0.72, 0.7];
         let b0 = vec![3e5, 3.2e5, 3.5e5, 3.1e5, 3.0e5];
-        let v = Vessel::new(mesh, a0, b0, beta1, 1.1, 0.8, 1.05, 10.0).unwrap();
+        let v = Vessel::builder(mesh, a0)
+            .beta0(b0)
+            .beta1(beta1)
+            .alpha(1.1)
+            .friction(0.8)
+            .density(1.05)
+            .external_pressure(10.0)
+            .build()
+            .unwrap();
         let s = Series::new("q", vec![0.0, 1.0], vec![1.0, 2.0], false).unwrap();
         Problem::new(v, Condition::Flux(s), outlet, 1e-5, 10, None).unwrap()
     }

@@ -65,7 +65,6 @@ pub struct NetSetup {
 impl NetSetup {
     /// Precompute what the stepper needs for `problem`.
     pub fn new(problem: &NetProblem) -> Result<NetSetup> {
-        problem.validate()?;
         let net = &problem.network;
         let nv = net.len();
         let mut vessels = Vec::with_capacity(nv);

@@ -323,9 +323,7 @@ pub fn run_network_to_periodic_with(
     opts.validate()?;
     let (period, spc) = cycle_of(problem)?;
     let every = every_of(opts, spc);
-    let mut p = problem.clone();
-    p.n_steps = spc;
-    p.validate()?;
+    let mut p = problem.clone().with_n_steps(spc)?;
     let net = p.network.clone();
     let nv = net.len();
     let t_start = Instant::now();

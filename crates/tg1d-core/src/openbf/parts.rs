@@ -88,7 +88,12 @@ impl<'a> Ctx<'a> {
         let beta0 = radius.iter().map(|r| 4.0 / 3.0 * e * h0 / r).collect();
         let kr = 2.0 * (gamma + 2.0) * std::f64::consts::PI * mu / rho;
         let gamma_v = self.wall_viscosity(m, &radius, h0_si, rho)?;
-        Vessel::new(mesh, a0, beta0, 0.5, 1.0, kr, rho, pext)
+        Vessel::builder(mesh, a0)
+            .beta0(beta0)
+            .friction(kr)
+            .density(rho)
+            .external_pressure(pext)
+            .build()
             .and_then(|v| v.with_wall_viscosity(gamma_v))
             .map_err(|e| self.err(&m.place, "vessel", e))
     }

@@ -643,7 +643,11 @@ mod tests {
             .map(|&z| 0.8 * (1.0 - 0.2 * (-((z - 1.0) / 0.25).powi(2)).exp()))
             .collect();
         let b0 = vec![3e5; z.len()];
-        let truth_v = Vessel::new(mesh.clone(), a0, b0.clone(), 0.5, 1.0, 0.75, 1.0, 0.0).unwrap();
+        let truth_v = Vessel::builder(mesh.clone(), a0)
+            .beta0(b0.clone())
+            .friction(0.75)
+            .build()
+            .unwrap();
         let dt = 2e-5;
         let n_steps = 400;
         let ts: Vec<f64> = (0..=n_steps).map(|k| k as f64 * dt).collect();
@@ -688,7 +692,11 @@ mod tests {
             vec![0.1],
         )
         .unwrap();
-        let v = Vessel::new(mesh, vec![0.8; n], b0, 0.5, 1.0, 0.75, 1.0, 0.0).unwrap();
+        let v = Vessel::builder(mesh, vec![0.8; n])
+            .beta0(b0)
+            .friction(0.75)
+            .build()
+            .unwrap();
         (
             Problem::new(v, inlet, Condition::NonReflecting, dt, n_steps, None).unwrap(),
             obs,
