@@ -108,3 +108,32 @@ def test_standard_errors_match_the_spread_of_noisy_twin_estimates():
     # spread of z is 0.91 and 1.10; seed 10 gives a 4.3-sigma rt, a true minimum of its data)
     assert np.all(spread / se < 1.6) and np.all(se / spread < 1.6)
     assert np.mean(np.abs(z) < 2.0) >= 0.75
+
+
+def test_clinical_values_add_rows_with_their_own_noise():
+    """Cuff values, a mean flow and a flow split are rows of the analysis: each is a site named by
+    what it is, and with them no standard error grows (more data, H larger)."""
+    p = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
+    sets = _twin_data(p)
+    sim = p.simulate()
+    t_end = DT * N_STEPS
+    win = (0.1 * t_end, 0.95 * t_end)
+    pp = sim["p"].pressure
+    clinical = [
+        tg1d.CuffPressure(z=0.5, t_window=win, systolic=float(pp.max()), diastolic=float(pp.min()),
+                          weight_systolic=1e-3, weight_diastolic=1e-3, vessel="p"),
+        tg1d.MeanFlow(z=0.4, t_window=win, value=2.0, weight=0.5, vessel="c1"),
+        tg1d.FlowSplit(z=0.2, reference_z=0.5, t_window=win, fraction=0.6, weight=3.0, vessel="c1",
+                       reference_vessel="p"),
+    ]
+    names = ["c1.r1", "c1.r2", "c2.rt"]
+    noise = {"flux": 0.05, "pressure": 50.0, "split": 0.01}
+    base = tg1d.identifiability(p, _obs(sets), names, noise=noise)
+    more = tg1d.identifiability(p, _obs(sets) + clinical, names, noise=noise)
+    assert [s["quantity"] for s in more["sites"][len(base["sites"]):]] == [
+        "systolic", "diastolic", "mean_flow", "flow_split"]
+    assert [s["vessel"] for s in more["sites"][len(base["sites"]):]] == ["p", "p", "c1", "c1"]
+    assert np.all(more["std_errors"] <= base["std_errors"] * (1 + 1e-9))
+    assert not np.array_equal(more["gauss_newton"], base["gauss_newton"])
+    with pytest.raises(tg1d.InputError, match='unknown key "cuff".*"split"'):
+        tg1d.identifiability(p, _obs(sets), names, noise={"cuff": 1.0})

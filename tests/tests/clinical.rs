@@ -611,3 +611,157 @@ fn clinical_data_round_trip_through_serde_and_old_sets_read_unchanged() {
     let back: Observations = serde_json::from_str(old).unwrap();
     assert!(back.clinical().is_empty() && back.validate().is_ok());
 }
+
+// ---------------------------------------------------------------------------------------------
+// clinical values as rows of the identifiability analysis
+
+/// The tangent of every clinical model value (cuff systolic and diastolic, mean flow, flow
+/// split) against central differences of the value itself.
+#[test]
+fn clinical_value_tangents_match_central_differences() {
+    let p = bifurcation();
+    let (_, items) = net_terms().pop().unwrap();
+    let obs = net_sets(items);
+    let o = refs(&obs);
+    let d = net_direction(&p, 5);
+    let t = tangent_network(&p, &o, &d).unwrap();
+    // the cuff of vessel c2 has no diastolic value: 7 measured values
+    assert_eq!(t.clinical.len(), 7);
+    assert_eq!(t.d_clinical.len(), 7);
+    let zeros = InputVector::zeros_for_network(p.network());
+    let values = |e: f64| {
+        tangent_network(&net_perturbed(&p, &d, e), &o, &zeros)
+            .unwrap()
+            .clinical_values
+    };
+    for (i, row) in t.clinical.iter().enumerate() {
+        let fd = central(|e| values(e)[i], 0.1);
+        let rel = (t.d_clinical[i] - fd).abs() / fd.abs();
+        println!(
+            "{:?} of vessel {} at z = {}: tangent {:+.10e} differences {fd:+.10e} rel {rel:.1e}",
+            row.quantity, row.vessel, row.z, t.d_clinical[i]
+        );
+        assert!(rel < 1e-7, "{row:?}: {} vs {fd}", t.d_clinical[i]);
+    }
+}
+
+/// Clinical values add one row each to the Gauss–Newton matrix: the matrix with them minus the
+/// matrix of the waveforms alone is `sum_i w_i^2 s_i s_i^T` over the clinical rows `s_i`
+/// (tangents of the values), and their noise enters the covariance.
+#[test]
+fn clinical_values_are_rows_of_the_identifiability_analysis() {
+    use tg1d_core::clinical::Quantity;
+    use tg1d_core::identify::{identifiability_network, Noise};
+    use tg1d_core::params::{NetParam, NetParamSet};
+    let p = bifurcation();
+    let net = p.network();
+    let params: Vec<NetParam> = ["p.beta0", "c1.r2", "c2.c", "c1.alpha"]
+        .iter()
+        .map(|n| NetParam::parse(net, n).unwrap())
+        .collect();
+    let noise = Noise {
+        area: 0.01,
+        flux: 0.1,
+        pressure: 50.0,
+        split: 0.02,
+    };
+    // waveforms: flux at two sections of each vessel, every 10th step
+    let t: Vec<f64> = (1..=N_STEPS / 10).map(|k| 10.0 * k as f64 * DT).collect();
+    let nt = t.len();
+    let wave = |zs: Vec<f64>| {
+        let m = nt * zs.len();
+        Observations::new(
+            zs,
+            t.clone(),
+            vec![f64::NAN; m],
+            vec![1.0; m],
+            vec![0.0; m],
+            vec![1.0; m],
+        )
+        .unwrap()
+    };
+    let waves = vec![
+        (0, wave(vec![0.3, 0.8])),
+        (1, wave(vec![0.2])),
+        (2, wave(vec![0.5])),
+    ];
+    let (_, items) = net_terms().pop().unwrap();
+    let with: Vec<(usize, Observations)> = waves
+        .iter()
+        .map(|(v, o)| {
+            let c = items
+                .iter()
+                .find(|(u, _)| u == v)
+                .map_or(Vec::new(), |(_, c)| c.clone());
+            (*v, o.clone().with_clinical(c).unwrap())
+        })
+        .collect();
+    let (id0, sites0) = identifiability_network(&p, &refs(&waves), &params, &noise).unwrap();
+    let (id1, sites1) = identifiability_network(&p, &refs(&with), &params, &noise).unwrap();
+    // the clinical rows: tangents of the values along each parameter component
+    let set = NetParamSet::new(&p, &params).unwrap();
+    let np = set.len();
+    let mut cols = Vec::new();
+    let mut rows = Vec::new();
+    for j in 0..np {
+        let d = set.pushforward(&p, j).unwrap();
+        let tr = tangent_network(&p, &refs(&with), &d).unwrap();
+        rows = tr.clinical.clone();
+        cols.push(tr.d_clinical);
+    }
+    assert_eq!(rows.len(), 7);
+    for a in 0..np {
+        for b in 0..np {
+            let extra: f64 = rows
+                .iter()
+                .enumerate()
+                .map(|(i, r)| r.weight * r.weight * cols[a][i] * cols[b][i])
+                .sum();
+            let (h0, h1) = (id0.gauss_newton[a * np + b], id1.gauss_newton[a * np + b]);
+            let scale = h1
+                .abs()
+                .max((id1.gauss_newton[a * np + a] * id1.gauss_newton[b * np + b]).sqrt());
+            assert!(
+                (h1 - h0 - extra).abs() <= 1e-12 * scale,
+                "H[{a},{b}]: {h1} - {h0} vs {extra}"
+            );
+        }
+    }
+    // more data, no larger standard errors
+    for (j, (s0, s1)) in id0.std_errors.iter().zip(&id1.std_errors).enumerate() {
+        assert!(s1 <= &(s0 * (1.0 + 1e-9)), "component {j}: {s1} > {s0}");
+    }
+    // one site per clinical value, after the waveform sites, named by what it is
+    assert_eq!(sites1.len(), sites0.len() + 7);
+    let names: Vec<&str> = sites1[sites0.len()..]
+        .iter()
+        .map(|s| s.quantity.as_str())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "systolic",
+            "diastolic",
+            "mean_flow",
+            "flow_split",
+            "mean_flow",
+            "systolic",
+            "flow_split"
+        ]
+    );
+    assert_eq!(rows[3].quantity, Quantity::FlowSplit);
+    assert_eq!(sites1[sites0.len() + 3].vessel, "c1");
+    // the noise of a value enters the covariance: without it, no more uncertainty than none
+    let quiet = Noise {
+        pressure: 0.0,
+        split: 0.0,
+        ..noise
+    };
+    let (id2, _) = identifiability_network(&p, &refs(&with), &params, &quiet).unwrap();
+    assert!(id2
+        .std_errors
+        .iter()
+        .zip(&id1.std_errors)
+        .all(|(a, b)| a <= b));
+    assert!(id2.std_errors != id1.std_errors);
+}

@@ -36,6 +36,7 @@ fn standard_error_of_beta_matches_the_spread_over_noise_seeds() {
             area: sd_a,
             flux: sd_q,
             pressure: 0.0,
+            split: 0.0,
         },
     )
     .unwrap();

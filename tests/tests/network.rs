@@ -1164,6 +1164,7 @@ const NOISE: Noise = Noise {
     area: 0.01,
     flux: 0.1,
     pressure: 50.0,
+    split: 0.0,
 };
 
 /// The network analysis of a one-vessel network is the single-vessel analysis, bitwise.

@@ -256,6 +256,9 @@ enum Kind {
 #[derive(Clone, Debug)]
 struct Site {
     v: usize,
+    /// the index of the observation set it came from, and its section
+    set: usize,
+    z: f64,
     e: usize,
     s: f64,
     /// first and last step of the window
@@ -370,6 +373,48 @@ fn lse_push(m: &mut f64, acc: &mut f64, t: Option<&mut f64>, x: f64, w: f64) -> 
     }
 }
 
+/// What a clinical model value is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Quantity {
+    /// a cuff's systolic pressure (soft maximum)
+    Systolic,
+    /// a cuff's diastolic pressure (soft minimum)
+    Diastolic,
+    /// a mean flow
+    MeanFlow,
+    /// a flow split (a ratio of mean flows)
+    FlowSplit,
+}
+
+impl Quantity {
+    /// Its name: "systolic", "diastolic", "mean_flow", "flow_split".
+    pub fn name(self) -> &'static str {
+        match self {
+            Quantity::Systolic => "systolic",
+            Quantity::Diastolic => "diastolic",
+            Quantity::MeanFlow => "mean_flow",
+            Quantity::FlowSplit => "flow_split",
+        }
+    }
+}
+
+/// One measured clinical value as a row of the Gauss–Newton matrix: where it is, what it is,
+/// and its misfit weight `w` (the term is `1/2 w^2 (f - d)^2`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClinicalRow {
+    /// the vessel of its site (of the numerator's, for a flow split)
+    pub vessel: usize,
+    /// the index of its observation set in the list given
+    pub set: usize,
+    /// its section (of the numerator's, for a flow split)
+    pub z: f64,
+    /// what it is
+    pub quantity: Quantity,
+    /// its weight
+    pub weight: f64,
+}
+
 /// A misfit term: `1/2 w^2 (f - d)^2` with `f` one site's value or the ratio of two.
 #[derive(Clone, Debug)]
 enum Term {
@@ -377,6 +422,7 @@ enum Term {
         site: usize,
         d: f64,
         w2: f64,
+        quantity: Quantity,
     },
     Ratio {
         num: usize,
@@ -390,6 +436,8 @@ enum Term {
 /// The clinical terms of a run, bound to its vessels.
 #[derive(Clone, Debug)]
 pub struct ClinicalOp {
+    /// the observation set being bound (while building)
+    set: usize,
     sites: Vec<Site>,
     terms: Vec<Term>,
     /// residuals `w^2 (f - d)` after `finish`, and the term values
@@ -407,13 +455,15 @@ impl ClinicalOp {
         }
         let nv = s.n_vessels();
         let mut op = ClinicalOp {
+            set: 0,
             sites: Vec::new(),
             terms: Vec::new(),
             res: Vec::new(),
             values: Vec::new(),
             denom: 0.0,
         };
-        for &(v, items) in sets {
+        for (set, &(v, items)) in sets.iter().enumerate() {
+            op.set = set;
             for (k, item) in items.iter().enumerate() {
                 let in_v = |e: Tg1dError| e.in_vessel(&s.names[v], nv);
                 item.validate(k).map_err(in_v)?;
@@ -468,6 +518,8 @@ impl ClinicalOp {
         }
         self.sites.push(Site {
             v,
+            set: self.set,
+            z,
             e,
             s: f,
             lo,
@@ -487,8 +539,13 @@ impl ClinicalOp {
         Ok(self.sites.len() - 1)
     }
 
-    fn value_term(&mut self, site: usize, d: f64, w: f64) {
-        self.terms.push(Term::Value { site, d, w2: w * w });
+    fn value_term(&mut self, site: usize, d: f64, w: f64, quantity: Quantity) {
+        self.terms.push(Term::Value {
+            site,
+            d,
+            w2: w * w,
+            quantity,
+        });
         self.denom += w * w * d * d;
     }
 
@@ -501,16 +558,16 @@ impl ClinicalOp {
                 let hi = self.site(s, v, &label, c.z, c.window, Kind::Soft(c.sharpness))?;
                 let lo = self.site(s, v, &label, c.z, c.window, Kind::Soft(-c.sharpness))?;
                 if measured(c.systolic, c.weight_systolic) {
-                    self.value_term(hi, c.systolic, c.weight_systolic);
+                    self.value_term(hi, c.systolic, c.weight_systolic, Quantity::Systolic);
                 }
                 if measured(c.diastolic, c.weight_diastolic) {
-                    self.value_term(lo, c.diastolic, c.weight_diastolic);
+                    self.value_term(lo, c.diastolic, c.weight_diastolic, Quantity::Diastolic);
                 }
             }
             Clinical::MeanFlow(m) => {
                 let site = self.site(s, v, &label, m.z, m.window, Kind::Flow)?;
                 if measured(m.value, m.weight) {
-                    self.value_term(site, m.value, m.weight);
+                    self.value_term(site, m.value, m.weight, Quantity::MeanFlow);
                 }
             }
             Clinical::FlowSplit(f) => {
@@ -599,7 +656,7 @@ impl ClinicalOp {
         let mut num = 0.0;
         for (i, t) in self.terms.iter().enumerate() {
             match t {
-                Term::Value { site, d, w2 } => {
+                Term::Value { site, d, w2, .. } => {
                     let f = self.sites[*site].value;
                     let r = w2 * (f - d);
                     self.sites[*site].bar += r;
@@ -720,6 +777,54 @@ impl ClinicalOp {
                 }
             }
         }
+    }
+
+    /// The tangent of every term's model value (after `finish`), in the order of
+    /// [`ClinicalOp::rows`].
+    pub fn term_tangents(&self, buf: &[f64]) -> Vec<f64> {
+        let dval = |i: usize| {
+            let st = &self.sites[i];
+            let b = &buf[3 * i..3 * i + 3];
+            match st.kind {
+                Kind::Flow => b[2] / st.span,
+                Kind::Soft(_) => b[2] / b[1],
+            }
+        };
+        self.terms
+            .iter()
+            .map(|t| match t {
+                Term::Value { site, .. } => dval(*site),
+                Term::Ratio { num, den, .. } => {
+                    let qb = self.sites[*den].value;
+                    let f = self.sites[*num].value / qb;
+                    (dval(*num) - f * dval(*den)) / qb
+                }
+            })
+            .collect()
+    }
+
+    /// What each term (one measured clinical value) is, in the order of the misfit's terms:
+    /// the rows clinical data add to the Gauss–Newton matrix ([`crate::identify`]).
+    pub fn rows(&self) -> Vec<ClinicalRow> {
+        self.terms
+            .iter()
+            .map(|t| {
+                let (site, w2, quantity) = match t {
+                    Term::Value {
+                        site, w2, quantity, ..
+                    } => (*site, *w2, *quantity),
+                    Term::Ratio { num, w2, .. } => (*num, *w2, Quantity::FlowSplit),
+                };
+                let st = &self.sites[site];
+                ClinicalRow {
+                    vessel: st.v,
+                    set: st.set,
+                    z: st.z,
+                    quantity,
+                    weight: w2.sqrt(),
+                }
+            })
+            .collect()
     }
 
     /// dJ from the tangents of the window integrals (after `finish`).

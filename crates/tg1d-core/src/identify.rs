@@ -4,6 +4,7 @@
 //! model, and sensitivity maps `dJ/dA0(z)`, `dJ/dbeta0(z)` from one adjoint sweep.
 
 use crate::adjoint::{gradient, tangent, tangent_network, TangentRun};
+use crate::clinical::Quantity;
 use crate::error::{Result, Tg1dError};
 use crate::model::Problem;
 use crate::network::NetProblem;
@@ -19,8 +20,22 @@ pub struct Noise {
     pub area: f64,
     /// flux noise
     pub flux: f64,
-    /// pressure noise
+    /// pressure noise (also of a cuff's systolic and diastolic values)
     pub pressure: f64,
+    /// noise of a flow split's fraction (dimensionless; a mean flow's is `flux`)
+    #[serde(default)]
+    pub split: f64,
+}
+
+impl Noise {
+    /// The noise of one clinical value.
+    fn of_clinical(&self, q: Quantity) -> f64 {
+        match q {
+            Quantity::Systolic | Quantity::Diastolic => self.pressure,
+            Quantity::MeanFlow => self.flux,
+            Quantity::FlowSplit => self.split,
+        }
+    }
 }
 
 /// The identifiability analysis at a parameter point.
@@ -68,12 +83,15 @@ pub fn identifiability(
     let set = ParamSet::new(problem, params)?;
     let p = set.len();
     check_size(p)?;
-    check_no_clinical(&[obs])?;
-    let (wv, sv) = rows_of(&[obs], noise);
+    let (mut wv, mut sv) = rows_of(&[obs], noise);
     let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
     for j in 0..p {
         let d = set.pushforward(problem, j)?;
-        cols.push(column(&tangent(problem, obs, &d)?));
+        let t = tangent(problem, obs, &d)?;
+        if j == 0 {
+            clinical_rows(&t, noise, &mut wv, &mut sv);
+        }
+        cols.push(column(&t));
     }
     analyze(
         &cols,
@@ -98,14 +116,31 @@ pub fn identifiability_network(
     let p = set.len();
     check_size(p)?;
     let sets: Vec<&Observations> = obs.iter().map(|(_, o)| *o).collect();
-    check_no_clinical(&sets)?;
-    let (wv, sv) = rows_of(&sets, noise);
+    let (mut wv, mut sv) = rows_of(&sets, noise);
+    let n_waveform = wv.len();
     let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
+    let mut clinical = Vec::new();
     for j in 0..p {
         let d = set.pushforward(problem, j)?;
-        cols.push(column(&tangent_network(problem, obs, &d)?));
+        let t = tangent_network(problem, obs, &d)?;
+        if j == 0 {
+            clinical_rows(&t, noise, &mut wv, &mut sv);
+            clinical = t.clinical.clone();
+        }
+        cols.push(column(&t));
     }
-    let sites = site_sensitivities(problem, obs, &cols, &wv);
+    let mut sites = site_sensitivities(problem, obs, &cols, &wv);
+    // one site per measured clinical value, its rows after the waveforms'
+    for (i, row) in clinical.iter().enumerate() {
+        let r = n_waveform + i;
+        sites.push(SiteSensitivity {
+            vessel: problem.network.name(row.vessel).to_string(),
+            set: row.set,
+            z: row.z,
+            quantity: row.quantity.name().to_string(),
+            values: cols.iter().map(|c| (wv[r] * c[r]).abs()).collect(),
+        });
+    }
     let id = analyze(
         &cols,
         &wv,
@@ -137,17 +172,13 @@ pub struct SiteSensitivity {
 /// The largest number of parameter components of the dense analysis.
 pub const MAX_COMPONENTS: usize = 2000;
 
-/// The analysis is built on the waveform rows; clinical data (docs/model.md §5.1) have no rows
-/// in it yet, and are refused rather than left out silently.
-fn check_no_clinical(sets: &[&Observations]) -> Result<()> {
-    if sets.iter().any(|o| !o.clinical.is_empty()) {
-        return Err(Tg1dError::input(
-            "obs",
-            "holds clinical data (cuff pressure, mean flow, flow split), which the identifiability \
-             analysis does not use yet -- pass the waveform observations only",
-        ));
+/// The rows clinical data add (docs/model.md §5.1: one per measured value, after the
+/// waveform rows, in the misfit's order): their weights and noise.
+fn clinical_rows(t: &TangentRun, noise: &Noise, wv: &mut Vec<f64>, sv: &mut Vec<f64>) {
+    for row in &t.clinical {
+        wv.push(row.weight);
+        sv.push(noise.of_clinical(row.quantity));
     }
-    Ok(())
 }
 
 fn check_size(p: usize) -> Result<()> {
@@ -185,12 +216,16 @@ fn rows_of(sets: &[&Observations], noise: &Noise) -> (Vec<f64>, Vec<f64>) {
     (wv, sv)
 }
 
-/// A tangent run's model-value sensitivities as one column (the order of [`rows_of`]).
+/// A tangent run's model-value sensitivities as one column (the order of [`rows_of`], then
+/// the clinical values of [`clinical_rows`]).
 fn column(t: &TangentRun) -> Vec<f64> {
-    let mut c = Vec::with_capacity(t.d_area.len() + t.d_flux.len() + t.d_pressure.len());
+    let mut c = Vec::with_capacity(
+        t.d_area.len() + t.d_flux.len() + t.d_pressure.len() + t.d_clinical.len(),
+    );
     c.extend_from_slice(&t.d_area);
     c.extend_from_slice(&t.d_flux);
     c.extend_from_slice(&t.d_pressure);
+    c.extend_from_slice(&t.d_clinical);
     c
 }
 

@@ -12,14 +12,14 @@ use tg1d_core::identify::{identifiability_network, Noise};
 use tg1d_core::network::NetProblem;
 use tg1d_core::params::{NetParam, Param};
 
-/// The noise standard deviations from a dict `{"area": .., "flux": .., "pressure": ..}`
-/// (absent keys: 0, i.e. that quantity's rows carry no noise).
+/// The noise standard deviations from a dict `{"area": .., "flux": .., "pressure": ..,
+/// "split": ..}` (absent keys: 0, i.e. that quantity's rows carry no noise).
 fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
     let d = obj.cast::<PyDict>().map_err(|_| {
         input_err(
             "noise",
             format!(
-                "must be a dict {{\"area\": sd, \"flux\": sd, \"pressure\": sd}}; got a {}",
+                "must be a dict {{\"area\": sd, \"flux\": sd, \"pressure\": sd, \"split\": sd}}; got a {}",
                 type_name(obj)
             ),
         )
@@ -28,11 +28,15 @@ fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
         area: 0.0,
         flux: 0.0,
         pressure: 0.0,
+        split: 0.0,
     };
     for (k, v) in d.iter() {
-        let key: String = k
-            .extract()
-            .map_err(|_| input_err("noise", "keys must be \"area\", \"flux\" or \"pressure\""))?;
+        let key: String = k.extract().map_err(|_| {
+            input_err(
+                "noise",
+                "keys must be \"area\", \"flux\", \"pressure\" or \"split\"",
+            )
+        })?;
         let x: f64 = v.extract().map_err(|_| {
             input_err(
                 format!("noise[{key:?}]"),
@@ -49,12 +53,13 @@ fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
             "area" => n.area = x,
             "flux" => n.flux = x,
             "pressure" => n.pressure = x,
-            _ => {
-                return Err(input_err(
-                    "noise",
-                    format!("unknown key {key:?}: the keys are \"area\", \"flux\", \"pressure\""),
-                ))
-            }
+            "split" => n.split = x,
+            _ => return Err(input_err(
+                "noise",
+                format!(
+                    "unknown key {key:?}: the keys are \"area\", \"flux\", \"pressure\", \"split\""
+                ),
+            )),
         }
     }
     Ok(n)
@@ -62,7 +67,9 @@ fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
 
 /// Identifiability of `params` at the values in `problem`, for the observations `obs` and
 /// measurement noise of standard deviations `noise` (a dict with keys "area", "flux",
-/// "pressure", in the data's units; missing keys are 0).
+/// "pressure", "split", in the data's units; missing keys are 0). Clinical data in `obs` add
+/// one row per measured value: a cuff's systolic and diastolic values with the "pressure"
+/// noise, a mean flow with the "flux" noise, a flow split with the "split" noise (a fraction).
 ///
 /// Built from the tangent-linear sensitivities of the model values at the observations (one
 /// tangent run per parameter component): the Gauss–Newton matrix `H = S^T W S` (`W` the
@@ -76,7 +83,8 @@ fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
 /// `gauss_newton` (p, p), `eigenvalues` (descending) and `eigenvectors` (p, p, columns, relative
 /// units), `scale`, `null_directions`, `condition`, `poorly_determined` (the three weakest
 /// directions: eigenvalue and the components' weights by label) and `sites` (a list of dicts
-/// `vessel`, `set`, `z`, `quantity`, `sensitivity` (p,)).
+/// `vessel`, `set`, `z`, `quantity`, `sensitivity` (p,); `quantity` is "area", "flux",
+/// "pressure", or for a clinical value "systolic", "diastolic", "mean_flow", "flow_split").
 ///
 /// >>> import numpy as np, tg1d
 /// >>> v = tg1d.Vessel(nodes=np.linspace(0, 10, 21), area0=3.0, beta=1e5)

@@ -496,6 +496,7 @@ fn main() {
         area: sd_a,
         flux: sd_q,
         pressure: 0.0,
+        split: 0.0,
     };
     println!("noise: sd(A) = {sd_a:.4e} cm^2, sd(Q) = {sd_q:.4e} cm^3/s (1 % of the ranges over the 33 x 100 data)");
     let base = problem(vec![A0_REF; n], vec![beta0_ref(); n]);

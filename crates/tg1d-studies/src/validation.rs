@@ -1512,6 +1512,7 @@ fn relative_identifiability(
             .pressure()
             .as_ref()
             .map_or(0.0, |pd| abs(first_weight(pd, obs.weight_pressure()))),
+        split: 0.0,
     };
     let id = tg1d_core::identify::identifiability(problem, obs, &set.params, &noise)?;
     Ok(ScalarIdentifiability {

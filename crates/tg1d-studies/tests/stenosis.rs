@@ -109,6 +109,7 @@ fn setup() -> Setup {
         area: 0.01 * range(&area),
         flux: 0.01 * range(&flux),
         pressure: 0.0,
+        split: 0.0,
     };
     let obs = Observations::new(
         (0..33).map(|j| 0.5 + j as f64 / 8.0).collect(),

@@ -33,6 +33,12 @@ pub struct TangentRun {
     pub flux: Vec<f64>,
     /// tangent of the model pressures at the observations (empty without pressure data)
     pub d_pressure: Vec<f64>,
+    /// every measured clinical value (docs/model.md §5.1): what and where it is, its weight
+    pub clinical: Vec<crate::clinical::ClinicalRow>,
+    /// their model values at the base point
+    pub clinical_values: Vec<f64>,
+    /// their tangents
+    pub d_clinical: Vec<f64>,
 }
 
 #[inline]
@@ -630,6 +636,9 @@ fn run_tangent(
         area: Vec::new(),
         flux: Vec::new(),
         d_pressure: Vec::new(),
+        clinical: Vec::new(),
+        clinical_values: Vec::new(),
+        d_clinical: Vec::new(),
     };
     for ((_, op, _), (dma, dmq, dmp)) in ops.iter().zip(tans) {
         out.dj += op.tangent_cost(&dma, &dmq, &dmp);
@@ -642,6 +651,9 @@ fn run_tangent(
     }
     if let Some(c) = &clin {
         out.dj += c.tangent_cost(&dclin);
+        out.clinical = c.rows();
+        out.clinical_values = c.model_values().to_vec();
+        out.d_clinical = c.term_tangents(&dclin);
     }
     Ok(out)
 }

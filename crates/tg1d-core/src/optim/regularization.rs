@@ -713,6 +713,7 @@ mod tests {
                 area: 2.0,
                 flux: 3.0,
                 pressure: 5.0,
+                split: 0.0,
             },
         );
         let expect = (m - 1) as f64 * 4.0 + m as f64 * 0.01 * 9.0;
@@ -767,6 +768,7 @@ mod tests {
             area: 2e-3,
             flux: 2e-2,
             pressure: 0.0,
+            split: 0.0,
         };
         let m = Method::Discrepancy {
             tau: 1.0,
