@@ -367,3 +367,25 @@ def test_load_openbf_balanced_meshes_and_a_bad_mesh_name():
     assert all(b.network.vessels[n].z.size <= a.network.vessels[n].z.size for n in a.network.names)
     with pytest.raises(tg1d.InputError, match='"openbf".*"balanced"'):
         tg1d.load_openbf(path, mesh="fine")
+
+
+def test_restart_every_starts_later_runs_from_the_iterates_end_state():
+    """The periodic restart (networks only): it counts its restarts, the estimate's problem starts
+    from the state its last runs used (its misfit is the result's), and a single vessel refuses
+    the option, naming it and the way to a one-vessel network."""
+    problem = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
+    obs = obs_for(problem)
+    params = {"c1.r2": (1e3, 1e5)}
+    res = tg1d.estimate(problem, obs, params=params, max_iter=4, restart_every=1)
+    assert 1 <= res["restarts"] <= res["nit"] + 1
+    assert res["problem"].misfit(obs).J == res["fun"]
+    plain = tg1d.estimate(problem, obs, params=params, max_iter=4)
+    assert plain["restarts"] == 0 and plain["problem"].misfit(obs).J == plain["fun"]
+    v = tg1d.Vessel(nodes=np.linspace(0, 10, 21), area0=3.0, beta=1e5)
+    t = np.linspace(0, 0.05, 51)
+    single = tg1d.Problem(v, tg1d.Flux(t, 20 * np.sin(np.pi * t / 0.05) ** 2),
+                          tg1d.Windkessel(r1=100.0, c=1e-4, r2=1e3), dt=2e-4, n_steps=250)
+    sim = single.simulate()
+    o = tg1d.Observations(z=[5.0], t=sim.t[::25], flux=sim.flux[::25, 10:11])
+    with pytest.raises(tg1d.InputError, match="restart_every.*one-vessel network"):
+        tg1d.estimate(single, o, params={"r1": (10.0, 1e3)}, restart_every=2)

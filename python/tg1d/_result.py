@@ -16,7 +16,8 @@ from ._tg1d import InputError, Problem
 __all__ = ["EstimateResult", "estimate", "estimate_batch", "load_result", "DEFAULT"]
 
 #: keyword-only options of :func:`estimate`
-OPTIONS = ("gtol", "ftol", "maxcor", "maxls", "global_search", "regularization", "memory_budget")
+OPTIONS = ("gtol", "ftol", "maxcor", "maxls", "global_search", "regularization", "memory_budget",
+           "restart_every")
 
 _FORMAT = "tg1d-estimate-result"
 _FORMAT_VERSION = 1
@@ -272,6 +273,7 @@ def estimate(
     global_search: Any = DEFAULT,
     regularization: Any = DEFAULT,
     memory_budget: Optional[int] = DEFAULT,
+    restart_every: Optional[int] = DEFAULT,
     progress: bool = False,
     scan_progress: Optional[bool] = None,
     **unknown: Any,
@@ -330,6 +332,12 @@ def estimate(
     memory_budget : int or None, default the problem's
         bytes the adjoint may keep; None: full history when it fits in 2 GiB, binomial
         checkpointing inside 2 GiB otherwise
+    restart_every : int, default 0 (networks only)
+        every this many iterations, start every later run from the end state of the current
+        iterate's run, re-evaluate there and go on with the L-BFGS memory kept: a periodic
+        restart for data of the periodic state (runs of whole cycles, the misfit best on the last
+        of two or more; docs/model.md §9, "Estimation from the periodic state"). The result's
+        ``restarts`` counts them, and its ``problem`` starts from the state its last runs used
     progress : bool, default False
         print one line per iteration on ``sys.stderr`` (iteration, objective, projected-gradient
         norm, forward runs so far), and one when the global scan ends (its points, how many
@@ -362,7 +370,8 @@ def estimate(
                 callback(EstimateResult(info))
 
     options = _given(gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls, global_search=global_search,
-                     regularization=regularization, memory_budget=memory_budget)
+                     regularization=regularization, memory_budget=memory_budget,
+                     restart_every=restart_every)
     if scan_progress is None:
         scan_progress = bool(progress)
     elif not isinstance(scan_progress, (bool, np.bool_)):
@@ -416,6 +425,7 @@ def estimate_batch(
     global_search: Any = DEFAULT,
     regularization: Any = DEFAULT,
     memory_budget: Optional[int] = DEFAULT,
+    restart_every: Optional[int] = DEFAULT,
     **unknown: Any,
 ) -> List[Any]:
     """Run many independent estimations in parallel on all cores (the GIL released).
@@ -447,7 +457,8 @@ def estimate_batch(
         p, o, params, x0 = it
         packed.append((p, o, _plain(params), _plain(x0)))
     options = _given(max_iter=max_iter, gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls,
-                     global_search=global_search, regularization=regularization, memory_budget=memory_budget)
+                     global_search=global_search, regularization=regularization, memory_budget=memory_budget,
+                     restart_every=restart_every)
     if not isinstance(progress, (bool, np.bool_)):
         raise _tg1d.InputTypeError(
             f"invalid input `progress`: must be True or False; got a {type(progress).__name__}")

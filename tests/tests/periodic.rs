@@ -591,3 +591,128 @@ fn misuse_and_failures_are_typed_errors() {
         &["invalid input `inlet flux`", "not periodic"],
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// the periodic restart of the network estimator (`EstimateOptions::restart_every`)
+
+/// Data from the periodic state (the truth's cycle after it settled), two Windkessel R2 from
+/// 1.3 times the truth, a model started from rest. Without restarts the estimate is biased by
+/// the start's transient. Restarted every iteration (each run starts from the end of the last
+/// accepted run), with the misfit on the last of two cycles, the start follows the periodic
+/// state of the current parameters and the estimate comes back near the truth; with one
+/// cycle per run the coupled iteration of start and estimate is slower (docs/model.md §9,
+/// "Estimation from the periodic state").
+#[test]
+fn the_periodic_restart_removes_the_bias_of_a_start_from_rest() {
+    use tg1d_core::observe::Observations;
+    use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
+    use tg1d_core::params::{NetParam, NetParamSet};
+    let spc = 8000;
+    let cycle = bifurcation().with_n_steps(spc).unwrap();
+    let net = cycle.network();
+    let params: Vec<NetParam> = ["c1.r2", "c2.r2"]
+        .iter()
+        .map(|n| NetParam::parse(net, n).unwrap())
+        .collect();
+    let set = NetParamSet::new(&cycle, &params).unwrap();
+    let truth_x = set.get(&cycle).unwrap();
+    // the truth's periodic cycle
+    let settled = run_network_to_periodic(&cycle, &opts(1e-4, 200)).unwrap();
+    assert!(settled.report.converged());
+    let every = 80;
+    let tr = simulate_network(&settled.next_problem(), every).unwrap();
+    // flux at two nodes of every vessel over the cycle, at times shifted by `shift` periods
+    let data = |shift: usize| -> Vec<(usize, Observations)> {
+        (0..net.len())
+            .map(|v| {
+                let m = net.vessel(v).mesh();
+                let nodes = [m.n_nodes() / 3, 2 * m.n_nodes() / 3];
+                let zs = nodes.iter().map(|&i| m.z()[i]).collect();
+                let n = tr.n_nodes[v];
+                let t: Vec<f64> = tr.t[1..].iter().map(|t| t + shift as f64 * T).collect();
+                let fl = &tr.flux[v];
+                let flux: Vec<f64> = (1..tr.t.len())
+                    .flat_map(|k| nodes.iter().map(move |&i| fl[k * n + i]))
+                    .collect();
+                let m2 = flux.len();
+                let o = Observations::new(
+                    zs,
+                    t,
+                    vec![f64::NAN; m2],
+                    flux,
+                    vec![0.0; m2],
+                    vec![1.0; m2],
+                )
+                .unwrap();
+                (v, o)
+            })
+            .collect()
+    };
+    let bounds: Vec<NetBounds> = params
+        .iter()
+        .zip(&truth_x)
+        .map(|(q, t)| NetBounds {
+            param: q.clone(),
+            lo: vec![0.3 * t],
+            hi: vec![3.0 * t],
+        })
+        .collect();
+    let x0: Vec<f64> = truth_x.iter().map(|t| 1.3 * t).collect();
+    let err = |x: &[f64]| {
+        x.iter()
+            .zip(&truth_x)
+            .map(|(a, b)| ((a - b) / b).abs())
+            .fold(0.0f64, f64::max)
+    };
+    let run = |cycles: usize, restart_every: usize, start: Option<Vec<(Vec<f64>, Vec<f64>)>>| {
+        let d = data(cycles - 1);
+        let o: Vec<(usize, &Observations)> = d.iter().map(|(v, o)| (*v, o)).collect();
+        let p = cycle
+            .clone()
+            .with_n_steps(cycles * spc)
+            .unwrap()
+            .with_initial(start.clone())
+            .unwrap();
+        let opts = EstimateOptions {
+            max_iter: 100,
+            restart_every,
+            ..EstimateOptions::default()
+        };
+        let r = estimate_network(&p, &o, &bounds, Some(x0.clone()), &opts, None).unwrap();
+        println!(
+            "{cycles} cycles, restart every {restart_every}, from a given start {}: x {:?}, error {:.2e}, J {:.2e}, {} iterations, {} restarts, {} runs, {}",
+            start.is_some(),
+            r.x,
+            err(&r.x),
+            r.fun,
+            r.nit,
+            r.restarts,
+            r.nfev,
+            r.message
+        );
+        let j = tg1d_core::adjoint::misfit_network(&r.problem, &o)
+            .unwrap()
+            .j;
+        (r, j)
+    };
+    let (plain, _) = run(2, 0, None);
+    let (one, _) = run(1, 1, None);
+    let (restarted, j) = run(2, 1, None);
+    assert_eq!(plain.restarts, 0);
+    assert!(plain.problem.initial().is_none());
+    assert!(restarted.restarts > 50, "{}", restarted.restarts);
+    // the estimate's problem carries the start its last runs used: J is reproduced
+    assert!(restarted.problem.initial().is_some());
+    assert_eq!(j.to_bits(), restarted.fun.to_bits());
+    // the restarts remove the start's bias but for its last hundredth (measured: 0.60 without,
+    // 3.2e-3 with, stopped by gtol after 100 iterations; docs/model.md §9)
+    assert!(
+        err(&restarted.x) < err(&plain.x) / 100.0,
+        "restarted {:?}, plain {:?}",
+        restarted.x,
+        plain.x
+    );
+    // one cycle per run: the coupled iteration of start and estimate is slower (8.0e-2 after
+    // 100 iterations, 3.0e-2 after 200)
+    assert!(err(&one.x) > 5.0 * err(&restarted.x));
+}

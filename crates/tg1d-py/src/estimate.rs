@@ -213,7 +213,7 @@ pub(crate) fn start_of(
 }
 
 /// The options `estimate` and `estimate_batch` take besides their arguments.
-pub(crate) const OPTIONS: [&str; 8] = [
+pub(crate) const OPTIONS: [&str; 9] = [
     "max_iter",
     "gtol",
     "ftol",
@@ -222,6 +222,7 @@ pub(crate) const OPTIONS: [&str; 8] = [
     "global_search",
     "regularization",
     "memory_budget",
+    "restart_every",
 ];
 
 /// The memory budget an estimation uses.
@@ -276,6 +277,7 @@ pub(crate) fn options_of(
             "global_search" => opts.global_search = global_search_of(v)?,
             "regularization" => opts.regularization = regularization_of(v)?,
             "memory_budget" => budget = Budget::Given(opt_count(v, "memory_budget")?),
+            "restart_every" => opts.restart_every = opt_count(v, "restart_every")?.unwrap_or(0),
             _ => {
                 return Err(input_err(
                     name.clone(),

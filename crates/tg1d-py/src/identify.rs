@@ -54,12 +54,14 @@ fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
             "flux" => n.flux = x,
             "pressure" => n.pressure = x,
             "split" => n.split = x,
-            _ => return Err(input_err(
-                "noise",
-                format!(
+            _ => {
+                return Err(input_err(
+                    "noise",
+                    format!(
                     "unknown key {key:?}: the keys are \"area\", \"flux\", \"pressure\", \"split\""
                 ),
-            )),
+                ))
+            }
         }
     }
     Ok(n)

@@ -145,6 +145,7 @@ pub(crate) fn net_result_dict<'py>(
     out.set_item("nfev", r.nfev)?;
     out.set_item("njev", r.njev)?;
     out.set_item("n_scan", 0)?;
+    out.set_item("restarts", r.restarts)?;
     out.set_item("x_start", arr1(py, x_start))?;
     out.set_item("success", r.success)?;
     out.set_item("status", r.status)?;

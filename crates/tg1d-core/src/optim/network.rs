@@ -7,6 +7,10 @@
 //! Not (yet) here, unlike the single-vessel estimator: the global scan against cycle skipping
 //! and the Tikhonov term on fields (a network's basin strategy and field regularization are
 //! future work); an estimation starts its local search at `x0`.
+//!
+//! Here only: the periodic restart (`EstimateOptions::restart_every`, docs/model.md §9,
+//! "Estimation from the periodic state"): every `k`-th gradient at an accepted point makes that
+//! run's end state the start of every later run, and the solver re-evaluates at its point.
 
 use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Progress, Scaling};
 use super::projected_lbfgs::{ProjectedLbfgs, Termination};
@@ -68,11 +72,33 @@ pub struct NetEstimateResult {
     pub misfit: Misfit,
     /// -1 at a lower bound, +1 at an upper bound, 0 free
     pub active: Vec<i8>,
-    /// the problem carrying the estimate
+    /// the problem carrying the estimate (and, after periodic restarts, the start state its
+    /// last runs used)
     pub problem: NetProblem,
+    /// periodic restarts made (`EstimateOptions::restart_every`)
+    #[serde(default)]
+    pub restarts: u64,
 }
 
-type Cached = (Vec<f64>, NetProblem, GradientRun, Misfit);
+/// A cached run: its point, the restart generation it started from, the problem, the run, J.
+type Cached = (Vec<f64>, u64, NetProblem, GradientRun, Misfit);
+
+/// The periodic restart's state (`EstimateOptions::restart_every`).
+#[derive(Default)]
+struct Restart {
+    /// every this many gradients at accepted points (0: never)
+    every: usize,
+    /// the start state of every run (None: the problem's own)
+    start: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+    /// how many times the start changed (part of the cache key)
+    generation: u64,
+    /// gradients counted since the last restart
+    count: usize,
+    /// the next gradient is the solver's re-evaluation after a restart (not counted)
+    refreshing: bool,
+    /// raised for the solver at each restart
+    flag: Arc<AtomicBool>,
+}
 
 struct NetObjective<'a> {
     base: &'a NetProblem,
@@ -85,6 +111,7 @@ struct NetObjective<'a> {
     cache: RefCell<Option<Cached>>,
     j_scale: f64,
     runs: Arc<AtomicU64>,
+    restart: RefCell<Restart>,
 }
 
 impl NetObjective<'_> {
@@ -93,9 +120,19 @@ impl NetObjective<'_> {
     }
 
     fn cached(&self, y: &[f64]) -> Option<Misfit> {
+        let generation = self.restart.borrow().generation;
         match &*self.cache.borrow() {
-            Some((yc, _, _, m)) if yc.as_slice() == y => Some(*m),
+            Some((yc, gc, _, _, m)) if yc.as_slice() == y && *gc == generation => Some(*m),
             _ => None,
+        }
+    }
+
+    /// The problem at `theta`, started from the restart's state if there is one.
+    fn problem_at(&self, theta: &[f64]) -> Result<NetProblem> {
+        let p = self.set.apply(self.base, theta)?;
+        match &self.restart.borrow().start {
+            Some(s) => p.with_initial(Some(s.clone())),
+            None => Ok(p),
         }
     }
 
@@ -104,13 +141,14 @@ impl NetObjective<'_> {
         if let Some(m) = self.cached(y) {
             return Ok(m.j);
         }
-        let p = self.set.apply(self.base, &self.theta(y))?;
+        let p = self.problem_at(&self.theta(y))?;
         drop(self.cache.borrow_mut().take());
         self.runs.fetch_add(1, Ordering::Relaxed);
         let mut run = GradientRun::new_network(&p, self.obs, self.budget)?;
         run.beta1_wanted(&self.set.beta1_vessels(p.network.len()))?;
         let m = run.forward()?;
-        *self.cache.borrow_mut() = Some((y.to_vec(), p, run, m));
+        let generation = self.restart.borrow().generation;
+        *self.cache.borrow_mut() = Some((y.to_vec(), generation, p, run, m));
         Ok(m.j)
     }
 
@@ -119,11 +157,27 @@ impl NetObjective<'_> {
             self.raw(y)?;
         }
         let mut c = self.cache.borrow_mut();
-        let (_, p, run, _) = c
+        let (_, _, p, run, _) = c
             .as_mut()
             .ok_or_else(|| Tg1dError::Estimation("internal: no cached run".into()))?;
         let g: Vec<InputVector> = run.backward_network()?;
         let gt = self.set.pullback(p, &g)?;
+        // a gradient is asked for at each accepted point: the restart counts them
+        let mut r = self.restart.borrow_mut();
+        if r.every > 0 {
+            if r.refreshing {
+                r.refreshing = false;
+            } else {
+                r.count += 1;
+                if r.count >= r.every {
+                    r.count = 0;
+                    r.start = Some(run.end_states());
+                    r.generation += 1;
+                    r.refreshing = true;
+                    r.flag.store(true, Ordering::SeqCst);
+                }
+            }
+        }
         Ok(gt
             .iter()
             .zip(&self.scaling.sc)
@@ -244,7 +298,12 @@ pub fn estimate_network(
         cache: RefCell::new(None),
         j_scale: 1.0,
         runs: runs.clone(),
+        restart: RefCell::new(Restart {
+            every: opts.restart_every,
+            ..Restart::default()
+        }),
     };
+    let refresh = obj.restart.borrow().flag.clone();
     let y0 = scaling.y(&x0);
     let f_start = obj.raw(&y0)?;
     obj.j_scale = if f_start.is_finite() && f_start > 0.0 {
@@ -260,7 +319,8 @@ pub fn estimate_network(
         .and_then(|s| s.with_ftol(opts.ftol))
         .and_then(|s| s.with_maxls(opts.maxls))
         .map_err(|e| Tg1dError::Estimation(e.to_string()))?
-        .with_stop_flag(stop.clone());
+        .with_stop_flag(stop.clone())
+        .with_refresh_flag(refresh);
     let progress = Progress {
         scaling: scaling.clone(),
         j_scale: obj.j_scale,
@@ -301,11 +361,13 @@ pub fn estimate_network(
         .take_problem()
         .ok_or_else(|| Tg1dError::Estimation("internal: objective lost".into()))?;
     let theta = obj.theta(&y);
+    let problem = obj.problem_at(&theta)?;
+    let restarts = obj.restart.borrow().generation;
     let misfit = match obj.cached(&y) {
         Some(m) => m,
         None => {
             runs.fetch_add(1, Ordering::Relaxed);
-            misfit_network(&set.apply(base, &theta)?, obs)?
+            misfit_network(&problem, obs)?
         }
     };
     let jac: Vec<f64> = gy
@@ -330,7 +392,8 @@ pub fn estimate_network(
     Ok(NetEstimateResult {
         names: set.names(&base.network),
         sizes: set.sizes.clone(),
-        problem: set.apply(base, &theta)?,
+        problem,
+        restarts,
         x: theta,
         fun: misfit.j,
         jac,

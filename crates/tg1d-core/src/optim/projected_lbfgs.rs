@@ -258,6 +258,10 @@ pub struct ProjectedLbfgs {
     /// External stop request, checked in `terminate`.
     #[serde(skip)]
     stop_flag: Option<Arc<AtomicBool>>,
+    /// Raised by the objective when its function changed (a periodic restart): the next
+    /// iteration re-evaluates the cost and gradient at the current point first.
+    #[serde(skip)]
+    refresh_flag: Option<Arc<AtomicBool>>,
     /// How the run ended, once it has.
     termination: Option<Termination>,
 }
@@ -360,6 +364,7 @@ impl ProjectedLbfgs {
             active: vec![0; n],
             pg_norm: f64::INFINITY,
             stop_flag: None,
+            refresh_flag: None,
             termination: None,
         })
     }
@@ -438,6 +443,15 @@ impl ProjectedLbfgs {
     /// an observer by returning `Err` would discard the final state; raise this flag instead.)
     pub fn with_stop_flag(mut self, flag: Arc<AtomicBool>) -> Self {
         self.stop_flag = Some(flag);
+        self
+    }
+
+    /// A flag the objective raises when its function changed between iterations (it starts
+    /// its runs from another state): the next iteration then re-evaluates the cost and the
+    /// gradient at its point before it searches, and keeps its memory (the correction pairs
+    /// of the former function stay: they describe nearly the same curvature).
+    pub fn with_refresh_flag(mut self, flag: Arc<AtomicBool>) -> Self {
+        self.refresh_flag = Some(flag);
         self
     }
 
@@ -786,11 +800,28 @@ where
             .get_param()
             .ok_or_else(|| missing("parameter"))?
             .clone();
-        let g = state
+        let mut g = state
             .get_gradient()
             .ok_or_else(|| missing("gradient"))?
             .clone();
-        let f = state.get_cost();
+        let mut f = state.get_cost();
+        if self
+            .refresh_flag
+            .as_ref()
+            .is_some_and(|r| r.swap(false, Ordering::SeqCst))
+        {
+            f = problem
+                .cost(&x)
+                .map_err(|e| e.context("ProjectedLbfgs: cost after the objective changed"))?;
+            g = problem
+                .gradient(&x)
+                .map_err(|e| e.context("ProjectedLbfgs: gradient after the objective changed"))?;
+            if !f.is_finite() || g.iter().any(|v| !v.is_finite()) {
+                return Err(invalid(format!(
+                    "ProjectedLbfgs: the changed objective is not finite at the current point                      (cost {f})"
+                )));
+            }
+        }
 
         self.record_point(&x, &g);
         let free: Vec<bool> = self.active.iter().map(|&a| a == 0).collect();

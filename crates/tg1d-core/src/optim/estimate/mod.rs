@@ -70,6 +70,13 @@ pub struct EstimateOptions {
     /// this is given)
     #[serde(default)]
     pub prior: Option<Vec<f64>>,
+    /// networks only ([`crate::optim::estimate_network`]): every this many iterations, start
+    /// every later run from the end state of the current iterate's run (a periodic restart:
+    /// with runs of whole cycles, the start approaches the periodic state of the current
+    /// parameters as the estimate settles), re-evaluate there and go on with the L-BFGS memory
+    /// kept; 0: every run starts from the problem's initial state
+    #[serde(default)]
+    pub restart_every: usize,
 }
 
 impl Default for EstimateOptions {
@@ -84,6 +91,7 @@ impl Default for EstimateOptions {
             regularization: Regularization::Auto,
             memory_budget: None,
             prior: None,
+            restart_every: 0,
         }
     }
 }
@@ -869,6 +877,13 @@ pub fn estimate(
     opts: &EstimateOptions,
     callback: Option<Callback>,
 ) -> Result<EstimateResult> {
+    if opts.restart_every > 0 {
+        return Err(Tg1dError::input(
+            "restart_every",
+            "the periodic restart is an option of network estimation -- make the problem a \
+             one-vessel network (Rust: Network::single; Python: a tg1d.Network of that one vessel) to use it",
+        ));
+    }
     let prep = prepare(base, bounds, x0)?;
     let mut obj = Objective {
         base,
