@@ -342,9 +342,11 @@ def main() -> int:
         doc["free"] = rec
         save()
     if "ident" in parts:
-        # waveforms only: tg1d.identifiability refuses clinical data (README, limits)
+        # every datum the fits use, the cuff's two values included (one row each, docs/
+        # identifiability.md section 6); only the Gauss-Newton matrix is used below, so the
+        # noise given does not matter: every datum has w * sigma = level
         t1 = time.perf_counter()
-        ident = tg1d.identifiability(twin, wave0, names, noise={"flux": 1.0, "pressure": 1.0})
+        ident = tg1d.identifiability(twin, obs0, names, noise={"flux": 1.0, "pressure": 1.0})
         gn = np.asarray(ident["gauss_newton"])
         d = np.diag(true)
         h_rel = d @ gn @ d          # Gauss-Newton matrix in relative parameters dtheta/theta

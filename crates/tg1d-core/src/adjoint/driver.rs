@@ -80,9 +80,8 @@ pub struct GradientRun {
 /// Ask the processor to bring `v` into L2 (no effect on results; nothing on other
 /// architectures than x86-64). The backward sweep reads the snapshots in decreasing step order,
 /// each in increasing addresses, a pattern the hardware prefetchers do not follow from one
-/// state to the next: measured (`split -- 128 16000`), the backward sweep 2.10 -> 1.55
-/// forwards with the next state prefetched during a reversal, 1.48 with the one after it
-/// (hint T1: T0 was slower at N = 1024, its 16 KiB pushing the sweep's data out of L1).
+/// state to the next; hint T1, the state two reversals ahead (measurements:
+/// docs/performance.md, "the snapshot two reversals ahead prefetched").
 #[inline]
 fn prefetch(v: &[f64]) {
     #[cfg(target_arch = "x86_64")]

@@ -594,7 +594,7 @@ const PAD: usize = 4;
 /// at `[j + PAD]` (`*_l`). The four mean-value bars are shared by both nodes of an element.
 ///
 /// (One fused pass, the bars of four elements going to their nodes through a lane shift in
-/// registers, was measured 30 % slower: the 16 AVX2 registers spill.)
+/// registers, was slower: the 16 AVX2 registers spill; docs/performance.md.)
 ///
 /// The 12 arrays lie in one buffer [`STRIDE`] entries apart, a constant: the passes address
 /// all of them from one register (the offsets fold into the instructions), instead of 12

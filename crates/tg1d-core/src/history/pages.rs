@@ -2,8 +2,8 @@
 //!
 //! The adjoint's snapshots of a long run take tens of megabytes (2000 states of N = 1024 are
 //! 33 MB), written once by the forward sweep and read once, backwards, by the reverse sweep.
-//! Two costs come with such a buffer besides the traffic itself, both measured on the
-//! N = 1024 tube (`cargo run --release -p tg1d-benches --bin split`):
+//! Two costs come with such a buffer besides the traffic itself (docs/performance.md, "the
+//! snapshot buffer", measured with `cargo run --release -p tg1d-benches --bin split`):
 //! - zeroing it first: Rust's `alloc_zeroed` for 32-byte alignment is `malloc` + `memset`
 //!   (glibc's `calloc` only serves the default alignment), a pass over every page before use;
 //! - a page fault and a TLB entry per 4 KiB page, 8 000 of them.
@@ -14,8 +14,8 @@
 //! (a strict overcommit policy, say), it falls back to an ordinary zeroed allocation; the
 //! contents are the same either way, only the speed differs.
 //!
-//! Fresh pages still cost the kernel's zeroing (measured: 9 % of the tube's gradient in
-//! `clear_page_erms`). An optimizer, or scipy calling `tg1d.gradient`, asks for one gradient
+//! Fresh pages still cost the kernel's zeroing (`clear_page_erms` in a profile of the tube's
+//! gradient; docs/performance.md). An optimizer, or scipy calling `tg1d.gradient`, asks for one gradient
 //! after another of the same size, so each thread keeps the snapshot buffer of its last
 //! gradient, up to [`KEEP_BYTES`], for the next one ([`PageBuf::try_take`], [`PageBuf::give_back`]).
 //! A reused buffer holds the states of an earlier run: the adjoint driver writes every slot
