@@ -126,35 +126,40 @@ def mid(v):
     return v.z.size // 2
 
 
-def soft_cuff(problem, vessel, z):
-    """The model's soft systolic / diastolic values (docs/model.md section 5.1) at `z`, read from
-    the misfit of a cuff datum of 1 with weight 1: J = (f - 1)^2 / 2, f > 1 (Python has no view
-    of the clinical model values)."""
+def soft_cuff(problem, vessel, z, window=None):
+    """The model's soft systolic / diastolic values (docs/model.md section 5.1) at `z` over
+    `window` (None: the whole run), read from the misfit of a cuff datum of 1 with weight 1:
+    J = (f - 1)^2 / 2, f > 1 (Python has no view of the clinical model values)."""
     T = problem.n_steps * problem.dt
+    window = (0.0, T) if window is None else window
     out = []
     for kind in ("systolic", "diastolic"):
         kw = {"systolic": float("nan"), "diastolic": float("nan")}
         kw[kind] = 1.0
         kw[f"weight_{kind}"] = 1.0
-        c = tg1d.CuffPressure(z=z, t_window=(0.0, T), vessel=vessel, **kw)
+        c = tg1d.CuffPressure(z=z, t_window=window, vessel=vessel, **kw)
         out.append(1.0 + math.sqrt(2.0 * problem.misfit([c]).J))
     return out
 
 
-def make_data(twin, level=0.0, seed=0):
+def make_data(twin, level=0.0, seed=0, skip=0):
     """Flow at the FLOW_SITES' middle nodes, pressure at PRESSURE_SITE's, every EVERY steps of
     the cycle (step 0 left out: the initial state is not a parameter), cuff values at
     CUFF_SITE's middle node over the cycle. Gaussian noise of `level` times each signal's range
     (the cuff: times the site's pulse pressure); weight 1 / that range, so every datum has
-    w * sigma = level (the misfit is the negative log-likelihood times level^2)."""
+    w * sigma = level (the misfit is the negative log-likelihood times level^2). `skip`: the
+    run has that many cycles before the one the data cover (the data of its last cycle)."""
     sim = twin.simulate(every=EVERY)
-    t = sim.t[1:]
+    period = twin.n_steps * twin.dt / (skip + 1)
+    k0 = int(round(skip * period / (EVERY * twin.dt)))
+    sl = slice(k0 + 1, None)
+    t = sim.t[sl]
     rng = np.random.default_rng(seed)
     obs, scales = [], {}
     for name in FLOW_SITES:
         v = sim[name]
         i = mid(v)
-        q = v.flux[1:, i]
+        q = v.flux[sl, i]
         r = float(np.ptp(q))
         scales[f"{name}.flux"] = r
         qd = q + level * r * rng.standard_normal(q.size)
@@ -162,7 +167,7 @@ def make_data(twin, level=0.0, seed=0):
                                      vessel=name))
     v = sim[PRESSURE_SITE]
     i = mid(v)
-    p = v.pressure[1:, i]
+    p = v.pressure[sl, i]
     r = float(np.ptp(p))
     scales[f"{PRESSURE_SITE}.pressure"] = r
     pd = p + level * r * rng.standard_normal(p.size)
@@ -171,12 +176,12 @@ def make_data(twin, level=0.0, seed=0):
     waveforms = list(obs)
     v = sim[CUFF_SITE]
     zc = float(v.z[mid(v)])
-    sys_, dia = soft_cuff(twin, CUFF_SITE, zc)
+    window = (skip * period, (skip + 1) * period)
+    sys_, dia = soft_cuff(twin, CUFF_SITE, zc, window)
     pp = sys_ - dia
     scales["cuff_pulse_pressure"] = pp
     e = level * pp * rng.standard_normal(2)
-    T = twin.n_steps * twin.dt
-    obs.append(tg1d.CuffPressure(z=zc, t_window=(0.0, T), systolic=sys_ + e[0],
+    obs.append(tg1d.CuffPressure(z=zc, t_window=window, systolic=sys_ + e[0],
                                  diastolic=dia + e[1], weight_systolic=1.0 / pp,
                                  weight_diastolic=1.0 / pp, vessel=CUFF_SITE))
     return obs, waveforms, scales
@@ -379,6 +384,36 @@ def main() -> int:
                 rec.update(level=level, seed=seed)
                 doc["noisy"].append(rec)
                 save()
+    if "restart" in parts:
+        # the core's periodic restart (EstimateOptions::restart_every, docs/model.md section 9):
+        # one tg1d.estimate, runs of two cycles with the misfit on the second, each run from the
+        # end of the last accepted one, starting from the periodic state at the start values; no
+        # ftol test (a restart can make one iteration's decrease tiny without the search being
+        # done: the first run with it stopped there after 31 iterations, 188 s, J 3.6e-3)
+        t1 = time.perf_counter()
+        c1 = time.process_time()
+        state0, cyc0, _ = periodic_state(base, theta0, names, None)
+        two = lambda th, st: tg1d.Problem(base.with_params(**dict(zip(names, th))).network,
+                                          dt=base.dt, n_steps=2 * base.n_steps, initial=st)
+        obs2, _, _ = make_data(two(true, state_t), skip=1)
+        deadline = t1 + a.budget
+
+        def stop_at_deadline(*_):
+            if time.perf_counter() > deadline:
+                raise StopIteration
+
+        res = tg1d.estimate(two(theta0, state0), obs2,
+                            params={n: (l, h) for n, l, h in zip(names, lo, hi)}, max_iter=2000,
+                            restart_every=1, ftol=0.0, progress=True, callback=stop_at_deadline)
+        th = np.array([float(res.params[n]) for n in names])
+        rec = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+                      "restarts": int(res["restarts"]), "termination": res.termination,
+                      "J": float(res.fun), "start_periodic_cycles": cyc0,
+                      "seconds": round(time.perf_counter() - t1, 1),
+                      "cpu_seconds": round(time.process_time() - c1, 1)})
+        log(f"[restart] {json.dumps({k: v for k, v in rec.items() if k not in ('theta', 'rel_error')})}")
+        doc["restart"] = rec
+        save()
     if "oracle" in parts:
         # a diagnostic, not a method: one inner search of up to MAX_ITER iterations from the
         # truth's own periodic state (unknown in practice), no restarts: what the L-BFGS alone

@@ -788,7 +788,7 @@ where
     fn next_iter(
         &mut self,
         problem: &mut Problem<O>,
-        state: ProjectedLbfgsState,
+        mut state: ProjectedLbfgsState,
     ) -> Result<(ProjectedLbfgsState, Option<KV>), Error> {
         let missing = |what: &str| -> Error {
             ArgminError::PotentialBug {
@@ -818,9 +818,12 @@ where
                 .map_err(|e| e.context("ProjectedLbfgs: gradient after the objective changed"))?;
             if !f.is_finite() || g.iter().any(|v| !v.is_finite()) {
                 return Err(invalid(format!(
-                    "ProjectedLbfgs: the changed objective is not finite at the current point                      (cost {f})"
+                    "ProjectedLbfgs: the changed objective is not finite at the current point \
+                     (cost {f})"
                 )));
             }
+            // (so that the ftol test compares two values of the same function)
+            state = state.cost(f);
         }
 
         self.record_point(&x, &g);
@@ -1526,6 +1529,98 @@ mod tests {
         assert_eq!(t, Termination::MaxIter { max_iter: 3 });
         assert_eq!(t.status(), 1);
         assert!(t.to_string().contains("max_iter = 3"), "{t}");
+    }
+
+    /// `level + sum (x - c)^2 + (x - c)^4`, whose level rises by `jump` and whose centre moves at
+    /// the `at`-th gradient
+    /// (an objective that changed, as after a periodic restart), raising the refresh flag.
+    struct Shifting {
+        center: std::cell::RefCell<Vec<f64>>,
+        level: std::cell::Cell<f64>,
+        grads: std::cell::Cell<usize>,
+        at: usize,
+        jump: f64,
+        flag: Arc<AtomicBool>,
+    }
+
+    impl CostFunction for Shifting {
+        type Param = Vec<f64>;
+        type Output = f64;
+        fn cost(&self, x: &Vec<f64>) -> Result<f64, Error> {
+            let c = self.center.borrow();
+            Ok(self.level.get()
+                + x.iter()
+                    .zip(c.iter())
+                    .map(|(a, c)| (a - c).powi(2) + (a - c).powi(4))
+                    .sum::<f64>())
+        }
+    }
+
+    impl Gradient for Shifting {
+        type Param = Vec<f64>;
+        type Gradient = Vec<f64>;
+        fn gradient(&self, x: &Vec<f64>) -> Result<Vec<f64>, Error> {
+            let g = x
+                .iter()
+                .zip(self.center.borrow().iter())
+                .map(|(a, c)| 2.0 * (a - c) + 4.0 * (a - c).powi(3))
+                .collect();
+            self.grads.set(self.grads.get() + 1);
+            if self.grads.get() == self.at {
+                self.level.set(self.level.get() + self.jump);
+                self.center.borrow_mut()[0] += 0.3;
+                self.flag.store(true, Ordering::SeqCst);
+            }
+            Ok(g)
+        }
+    }
+
+    /// After the objective changed (refresh flag), the next iteration re-evaluates at its point:
+    /// a rise of J at the change is not read as a failed reduction (the ftol test compares two
+    /// values of one function), and the search ends at the new function's minimum.
+    #[test]
+    fn a_refresh_re_evaluates_and_the_search_goes_on() {
+        let flag = Arc::new(AtomicBool::new(false));
+        let obj = Shifting {
+            center: std::cell::RefCell::new(vec![0.2, -0.4]),
+            level: std::cell::Cell::new(0.0),
+            grads: std::cell::Cell::new(0),
+            at: 2,
+            jump: 5.0,
+            flag: flag.clone(),
+        };
+        let solver = ProjectedLbfgs::new(vec![-2.0, -2.0], vec![2.0, 2.0])
+            .unwrap()
+            .with_ftol(0.0)
+            .unwrap()
+            .with_gtol(1e-10)
+            .unwrap()
+            .with_refresh_flag(flag.clone());
+        let res = run(obj, solver, vec![1.5, 1.5]).unwrap();
+        let x = param(&res);
+        assert!(res.state().get_iter() > 2, "{}", reason(&res));
+        assert!(
+            (x[0] - 0.5).abs() < 1e-6 && (x[1] + 0.4).abs() < 1e-6,
+            "{x:?} {}",
+            reason(&res)
+        );
+        assert!(!flag.load(Ordering::SeqCst));
+        // without the flag the solver never learns of the change: its line search compares the
+        // new function's values with the old one's J and fails
+        let obj2 = Shifting {
+            center: std::cell::RefCell::new(vec![0.2, -0.4]),
+            level: std::cell::Cell::new(0.0),
+            grads: std::cell::Cell::new(0),
+            at: 2,
+            jump: 5.0,
+            flag: Arc::new(AtomicBool::new(false)),
+        };
+        let plain = ProjectedLbfgs::new(vec![-2.0, -2.0], vec![2.0, 2.0])
+            .unwrap()
+            .with_ftol(0.0)
+            .unwrap();
+        let res2 = run(obj2, plain, vec![1.5, 1.5]).unwrap();
+        assert_eq!(kind(&res2), "line_search_failed", "{}", reason(&res2));
     }
 
     #[test]
