@@ -389,3 +389,24 @@ def test_restart_every_starts_later_runs_from_the_iterates_end_state():
     o = tg1d.Observations(z=[5.0], t=sim.t[::25], flux=sim.flux[::25, 10:11])
     with pytest.raises(tg1d.InputError, match="restart_every.*one-vessel network"):
         tg1d.estimate(single, o, params={"r1": (10.0, 1e3)}, restart_every=2)
+
+
+def test_log_scale_recovers_the_twin_and_a_single_vessel_refuses_it():
+    problem = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
+    truth = problem.with_params(**{"c1.r2": 3.0e4})
+    sim = truth.simulate(every=20)
+    obs = []
+    for name in problem.network.names:
+        s = sim[name]
+        idx = [s.z.size // 4, s.z.size // 2, (3 * s.z.size) // 4]
+        obs.append(tg1d.Observations(z=s.z[idx], t=sim.t[1:], flux=s.flux[1:, idx], vessel=name))
+    res = tg1d.estimate(problem, obs, params={"c1.r2": (1e3, 1e6)}, log_scale=True)
+    assert res.success
+    assert float(res.params["c1.r2"]) == pytest.approx(3.0e4, rel=1e-4)
+    with pytest.raises(tg1d.InputError, match="log_scale.*one-vessel network"):
+        v = tg1d.Vessel(nodes=np.linspace(0, 10, 21), area0=3.0, beta=1e5)
+        t = np.linspace(0, 0.05, 51)
+        single = tg1d.Problem(v, tg1d.Flux(t, 20 * np.sin(np.pi * t / 0.05) ** 2),
+                              tg1d.Windkessel(r1=100.0, c=1e-4, r2=1e3), dt=2e-4, n_steps=250)
+        o = tg1d.Observations(z=[5.0], t=[0.01, 0.02], flux=[[1.0], [2.0]])
+        tg1d.estimate(single, o, params={"r2": (10.0, 1e4)}, log_scale=True)

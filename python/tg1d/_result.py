@@ -17,7 +17,7 @@ __all__ = ["EstimateResult", "estimate", "estimate_batch", "load_result", "DEFAU
 
 #: keyword-only options of :func:`estimate`
 OPTIONS = ("gtol", "ftol", "maxcor", "maxls", "global_search", "regularization", "memory_budget",
-           "restart_every")
+           "restart_every", "log_scale")
 
 _FORMAT = "tg1d-estimate-result"
 _FORMAT_VERSION = 1
@@ -274,6 +274,7 @@ def estimate(
     regularization: Any = DEFAULT,
     memory_budget: Optional[int] = DEFAULT,
     restart_every: Optional[int] = DEFAULT,
+    log_scale: Optional[bool] = DEFAULT,
     progress: bool = False,
     scan_progress: Optional[bool] = None,
     **unknown: Any,
@@ -338,6 +339,10 @@ def estimate(
         restart for data of the periodic state (runs of whole cycles, the misfit best on the last
         of two or more; docs/model.md §9, "Estimation from the periodic state"). The result's
         ``restarts`` counts them, and its ``problem`` starts from the state its last runs used
+    log_scale : bool, default False (networks only)
+        scale every parameter component with bounds ``0 < lo < hi < inf`` in its logarithm
+        rather than linearly between its bounds (the solver's steps and stopping tests are then
+        in ``ln(theta / lo) / ln(hi / lo)``): resistances or stiffnesses bounded over decades
     progress : bool, default False
         print one line per iteration on ``sys.stderr`` (iteration, objective, projected-gradient
         norm, forward runs so far), and one when the global scan ends (its points, how many
@@ -371,7 +376,7 @@ def estimate(
 
     options = _given(gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls, global_search=global_search,
                      regularization=regularization, memory_budget=memory_budget,
-                     restart_every=restart_every)
+                     restart_every=restart_every, log_scale=log_scale)
     if scan_progress is None:
         scan_progress = bool(progress)
     elif not isinstance(scan_progress, (bool, np.bool_)):
@@ -426,6 +431,7 @@ def estimate_batch(
     regularization: Any = DEFAULT,
     memory_budget: Optional[int] = DEFAULT,
     restart_every: Optional[int] = DEFAULT,
+    log_scale: Optional[bool] = DEFAULT,
     **unknown: Any,
 ) -> List[Any]:
     """Run many independent estimations in parallel on all cores (the GIL released).
@@ -458,7 +464,7 @@ def estimate_batch(
         packed.append((p, o, _plain(params), _plain(x0)))
     options = _given(max_iter=max_iter, gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls,
                      global_search=global_search, regularization=regularization, memory_budget=memory_budget,
-                     restart_every=restart_every)
+                     restart_every=restart_every, log_scale=log_scale)
     if not isinstance(progress, (bool, np.bool_)):
         raise _tg1d.InputTypeError(
             f"invalid input `progress`: must be True or False; got a {type(progress).__name__}")

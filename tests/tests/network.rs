@@ -915,6 +915,85 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
     assert!(res.nfev >= res.njev && res.history.len() == res.nit as usize + 1);
 }
 
+/// The logarithmic scaling (`EstimateOptions::log_scale`): the twin above comes back, from
+/// the same start, with its positive parameters scaled in their logarithm (the reflection
+/// coefficient, with a negative lower bound, stays linear); the reported gradient is the
+/// gradient of J in the parameters' own units (the chain rule through `exp`), against the
+/// adjoint at the estimate; and a single vessel refuses the option.
+#[test]
+fn the_log_scaled_twin_recovers_the_truth_and_reports_the_gradient_in_own_units() {
+    use tg1d_core::adjoint::gradient_network;
+    use tg1d_core::optim::{estimate, estimate_network, Bounds, EstimateOptions, NetBounds};
+    let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 400, false);
+    let net = &p.network();
+    let params = vec![
+        NetParam::factor(net, "parent stiffness", &["p.beta0"]).unwrap(),
+        NetParam::factor(net, "children stiffness", &["c1.beta0", "c2.beta0"]).unwrap(),
+        NetParam::parse(net, "c2.rt").unwrap(),
+    ];
+    let set = NetParamSet::new(&p, &params).unwrap();
+    let truth_x = [1.15, 0.9, 0.45];
+    let truth = set.apply(&p, &truth_x).unwrap();
+    let data = twin_data(&truth);
+    let o = refs(&data);
+    let bounds: Vec<NetBounds> = params
+        .iter()
+        .zip([(0.2, 5.0), (0.2, 5.0), (-0.9, 0.9)])
+        .map(|(q, (lo, hi))| NetBounds {
+            param: q.clone(),
+            lo: vec![lo],
+            hi: vec![hi],
+        })
+        .collect();
+    let run = |log_scale: bool| {
+        let opts = EstimateOptions {
+            log_scale,
+            ..EstimateOptions::default()
+        };
+        estimate_network(&p, &o, &bounds, None, &opts, None).unwrap()
+    };
+    let (lin, log) = (run(false), run(true));
+    println!(
+        "linear: x {:?}, {} iterations, {} runs; log: x {:?}, {} iterations, {} runs",
+        lin.x, lin.nit, lin.nfev, log.x, log.nit, log.nfev
+    );
+    assert!(log.success, "{}", log.message);
+    for (x, t) in log.x.iter().zip(truth_x) {
+        assert!((x / t - 1.0).abs() < 1e-4, "{:?} vs {truth_x:?}", log.x);
+    }
+    // the reported jac is dJ/dtheta at the estimate
+    let (_, g, _) = gradient_network(&log.problem, &o, None).unwrap();
+    let gt = set.pullback(&log.problem, &g).unwrap();
+    let scale = gt.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    for (a, b) in log.jac.iter().zip(&gt) {
+        assert!(
+            (a - b).abs() <= 1e-9 * scale,
+            "jac {:?} vs dJ/dtheta {gt:?}",
+            log.jac
+        );
+    }
+    // the two scalings search differently
+    assert_ne!(lin.nfev, 0);
+    assert!(lin.x != log.x || lin.nit != log.nit);
+    // a single vessel refuses it, naming the option
+    let sp = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxWindkessel, 60);
+    let so = tg1d_tests::small_observations(&sp);
+    let b = [Bounds {
+        param: tg1d_core::params::Param::R2,
+        lo: vec![1e3],
+        hi: vec![1e6],
+    }];
+    let opts = EstimateOptions {
+        log_scale: true,
+        ..EstimateOptions::default()
+    };
+    let e = estimate(&sp, &so, &b, None, &opts, None).unwrap_err();
+    assert!(
+        e.to_string().contains("log_scale") && e.to_string().contains("one-vessel network"),
+        "{e}"
+    );
+}
+
 /// Flux at four sections of every vessel, every 20 steps: `truth`'s own model values.
 fn twin_data(truth: &NetProblem) -> Vec<(usize, Observations)> {
     flux_data(truth, &net_obs(truth))

@@ -213,7 +213,7 @@ pub(crate) fn start_of(
 }
 
 /// The options `estimate` and `estimate_batch` take besides their arguments.
-pub(crate) const OPTIONS: [&str; 9] = [
+pub(crate) const OPTIONS: [&str; 10] = [
     "max_iter",
     "gtol",
     "ftol",
@@ -223,6 +223,7 @@ pub(crate) const OPTIONS: [&str; 9] = [
     "regularization",
     "memory_budget",
     "restart_every",
+    "log_scale",
 ];
 
 /// The memory budget an estimation uses.
@@ -278,6 +279,7 @@ pub(crate) fn options_of(
             "regularization" => opts.regularization = regularization_of(v)?,
             "memory_budget" => budget = Budget::Given(opt_count(v, "memory_budget")?),
             "restart_every" => opts.restart_every = opt_count(v, "restart_every")?.unwrap_or(0),
+            "log_scale" => opts.log_scale = flag_or(v, "log_scale", false)?,
             _ => {
                 return Err(input_err(
                     name.clone(),

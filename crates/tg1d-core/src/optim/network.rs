@@ -162,6 +162,7 @@ impl NetObjective<'_> {
             .ok_or_else(|| Tg1dError::Estimation("internal: no cached run".into()))?;
         let g: Vec<InputVector> = run.backward_network()?;
         let gt = self.set.pullback(p, &g)?;
+        let chain = self.scaling.dtheta_dy(y);
         // a gradient is asked for at each accepted point: the restart counts them
         let mut r = self.restart.borrow_mut();
         if r.every > 0 {
@@ -180,7 +181,7 @@ impl NetObjective<'_> {
         }
         Ok(gt
             .iter()
-            .zip(&self.scaling.sc)
+            .zip(&chain)
             .map(|(g, s)| g * s / self.j_scale)
             .collect())
     }
@@ -284,7 +285,11 @@ pub fn estimate_network(
     callback: Option<Callback>,
 ) -> Result<NetEstimateResult> {
     let (set, lo, hi, x0) = layout(base, bounds, x0)?;
-    let scaling = Scaling::new(&lo, &hi, &x0);
+    let scaling = if opts.log_scale {
+        Scaling::new_log(&lo, &hi, &x0)
+    } else {
+        Scaling::new(&lo, &hi, &x0)
+    };
     let (ylo, yhi) = (scaling.y(&lo), scaling.y(&hi));
     let runs = Arc::new(AtomicU64::new(0));
     let mut obj = NetObjective {
@@ -372,7 +377,7 @@ pub fn estimate_network(
     };
     let jac: Vec<f64> = gy
         .iter()
-        .zip(&scaling.sc)
+        .zip(&scaling.dtheta_dy(&y))
         .map(|(g, s)| g * j_scale / s)
         .collect();
     let active = (0..theta.len())

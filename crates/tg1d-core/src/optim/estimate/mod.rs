@@ -77,6 +77,11 @@ pub struct EstimateOptions {
     /// kept; 0: every run starts from the problem's initial state
     #[serde(default)]
     pub restart_every: usize,
+    /// networks only: scale every parameter component with bounds `0 < lo < hi < inf` in its
+    /// logarithm rather than linearly between its bounds (the solver's variable `y` in [0, 1]
+    /// is then `ln(theta / lo) / ln(hi / lo)`; its stopping tests and steps are in those units)
+    #[serde(default)]
+    pub log_scale: bool,
 }
 
 impl Default for EstimateOptions {
@@ -92,6 +97,7 @@ impl Default for EstimateOptions {
             memory_budget: None,
             prior: None,
             restart_every: 0,
+            log_scale: false,
         }
     }
 }
@@ -220,6 +226,8 @@ pub fn split_blocks<'a>(
 pub(crate) struct Scaling {
     pub(crate) off: Vec<f64>,
     pub(crate) sc: Vec<f64>,
+    /// components scaled in `ln theta` (`theta = exp(off + sc y)`; `EstimateOptions::log_scale`)
+    pub(crate) log: Vec<bool>,
 }
 
 impl Scaling {
@@ -243,19 +251,59 @@ impl Scaling {
                 });
             }
         }
-        Scaling { off, sc }
+        let log = vec![false; lo.len()];
+        Scaling { off, sc, log }
     }
+
+    /// [`Scaling::new`], but a component with bounds `0 < lo < hi < inf` is scaled in its
+    /// logarithm: `theta = exp(ln lo + y (ln hi - ln lo))`, so that `y` in [0, 1] spans the
+    /// range by factors, not by steps (a resistance between 1e3 and 1e6 has as much room
+    /// below 1e4 as above 1e5).
+    pub(crate) fn new_log(lo: &[f64], hi: &[f64], x0: &[f64]) -> Scaling {
+        let mut s = Scaling::new(lo, hi, x0);
+        for i in 0..lo.len() {
+            if lo[i] > 0.0 && hi[i] > lo[i] && hi[i].is_finite() {
+                s.off[i] = lo[i].ln();
+                s.sc[i] = hi[i].ln() - lo[i].ln();
+                s.log[i] = true;
+            }
+        }
+        s
+    }
+
     pub(crate) fn theta(&self, y: &[f64]) -> Vec<f64> {
-        y.iter()
-            .zip(self.off.iter().zip(&self.sc))
-            .map(|(y, (o, s))| o + s * y)
+        (0..y.len())
+            .map(|i| {
+                let t = self.off[i] + self.sc[i] * y[i];
+                if self.log[i] {
+                    t.exp()
+                } else {
+                    t
+                }
+            })
             .collect()
     }
+
     pub(crate) fn y(&self, theta: &[f64]) -> Vec<f64> {
-        theta
-            .iter()
-            .zip(self.off.iter().zip(&self.sc))
-            .map(|(t, (o, s))| (t - o) / s)
+        (0..theta.len())
+            .map(|i| {
+                let t = if self.log[i] { theta[i].ln() } else { theta[i] };
+                (t - self.off[i]) / self.sc[i]
+            })
+            .collect()
+    }
+
+    /// `d theta / d y` of every component at `y` (the scale itself for a linear component).
+    pub(crate) fn dtheta_dy(&self, y: &[f64]) -> Vec<f64> {
+        let th = self.theta(y);
+        (0..y.len())
+            .map(|i| {
+                if self.log[i] {
+                    self.sc[i] * th[i]
+                } else {
+                    self.sc[i]
+                }
+            })
             .collect()
     }
 }
@@ -877,6 +925,13 @@ pub fn estimate(
     opts: &EstimateOptions,
     callback: Option<Callback>,
 ) -> Result<EstimateResult> {
+    if opts.log_scale {
+        return Err(Tg1dError::input(
+            "log_scale",
+            "the logarithmic scaling is an option of network estimation -- make the problem a \
+             one-vessel network (Rust: Network::single; Python: a tg1d.Network of that one vessel) to use it",
+        ));
+    }
     if opts.restart_every > 0 {
         return Err(Tg1dError::input(
             "restart_every",
