@@ -291,6 +291,8 @@ def main() -> int:
     ap.add_argument("--oracle-level", type=float, default=0.0,
                     help="oracle part: noise level (0: noise-free, from the start; else from the truth)")
     ap.add_argument("--oracle-seed", type=int, default=100)
+    ap.add_argument("--log-scale", action="store_true",
+                    help="restart part: parameters scaled in their logarithm (log_scale=True)")
     a = ap.parse_args()
     parts = a.parts.split(",")
     out = Path(a.out)
@@ -404,15 +406,17 @@ def main() -> int:
 
         res = tg1d.estimate(two(theta0, state0), obs2,
                             params={n: (l, h) for n, l, h in zip(names, lo, hi)}, max_iter=2000,
-                            restart_every=1, ftol=0.0, progress=True, callback=stop_at_deadline)
+                            restart_every=1, ftol=0.0, log_scale=a.log_scale, progress=True,
+                            callback=stop_at_deadline)
         th = np.array([float(res.params[n]) for n in names])
         rec = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
                       "restarts": int(res["restarts"]), "termination": res.termination,
                       "J": float(res.fun), "start_periodic_cycles": cyc0,
                       "seconds": round(time.perf_counter() - t1, 1),
                       "cpu_seconds": round(time.process_time() - c1, 1)})
-        log(f"[restart] {json.dumps({k: v for k, v in rec.items() if k not in ('theta', 'rel_error')})}")
-        doc["restart"] = rec
+        key = "restart_log" if a.log_scale else "restart"
+        log(f"[{key}] {json.dumps({k: v for k, v in rec.items() if k not in ('theta', 'rel_error')})}")
+        doc[key] = rec
         save()
     if "oracle" in parts:
         # a diagnostic, not a method: one inner search of up to MAX_ITER iterations from the
