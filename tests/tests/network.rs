@@ -866,9 +866,19 @@ fn junction_newton_converges_when_pext_dwarfs_the_stiffness() {
     );
 }
 
-#[test]
-fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
-    use tg1d_core::optim::{estimate_network, EstimateOptions, NetBounds};
+/// The bifurcation twin: two stiffness factors (parent, children) and the reflection
+/// coefficient of c2, truth (1.15, 0.9, 0.45); flux at four sections of every vessel, every 20
+/// steps (the truth's own model values); the factors' bounds `factor_bounds`, Rt's (-0.9, 0.9).
+#[allow(clippy::type_complexity)]
+fn bifurcation_twin(
+    factor_bounds: [(f64, f64); 2],
+) -> (
+    NetProblem,
+    Vec<NetParam>,
+    [f64; 3],
+    Vec<(usize, Observations)>,
+    Vec<tg1d_core::optim::NetBounds>,
+) {
     let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 400, false);
     let net = &p.network();
     let params = vec![
@@ -876,21 +886,30 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
         NetParam::factor(net, "children stiffness", &["c1.beta0", "c2.beta0"]).unwrap(),
         NetParam::parse(net, "c2.rt").unwrap(),
     ];
-    let set = NetParamSet::new(&p, &params).unwrap();
     let truth_x = [1.15, 0.9, 0.45];
-    let truth = set.apply(&p, &truth_x).unwrap();
-    // flux at four sections of every vessel, every 20 steps: the truth's own model values
-    let data = flux_data(&truth, &net_obs(&p));
-    let o = refs(&data);
-    let bounds: Vec<NetBounds> = params
+    let truth = NetParamSet::new(&p, &params)
+        .unwrap()
+        .apply(&p, &truth_x)
+        .unwrap();
+    let data = twin_data(&truth);
+    let bounds = params
         .iter()
-        .zip([(0.5, 2.0), (0.5, 2.0), (-0.9, 0.9)])
-        .map(|(q, (lo, hi))| NetBounds {
+        .zip([factor_bounds[0], factor_bounds[1], (-0.9, 0.9)])
+        .map(|(q, (lo, hi))| tg1d_core::optim::NetBounds {
             param: q.clone(),
             lo: vec![lo],
             hi: vec![hi],
         })
         .collect();
+    (p, params, truth_x, data, bounds)
+}
+
+#[test]
+fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
+    use tg1d_core::optim::{estimate_network, EstimateOptions};
+    let (p, params, truth_x, data, bounds) = bifurcation_twin([(0.5, 2.0), (0.5, 2.0)]);
+    let net = &p.network();
+    let o = refs(&data);
     let res = estimate_network(&p, &o, &bounds, None, &EstimateOptions::default(), None).unwrap();
     println!(
         "twin: x = {:?} (truth {truth_x:?}), J {:.2e} -> {:.2e}, {} iterations, {} forward runs, {} gradients, {}",
@@ -923,28 +942,10 @@ fn a_bifurcation_twin_recovers_two_stiffness_factors_and_a_resistance() {
 #[test]
 fn the_log_scaled_twin_recovers_the_truth_and_reports_the_gradient_in_own_units() {
     use tg1d_core::adjoint::gradient_network;
-    use tg1d_core::optim::{estimate, estimate_network, Bounds, EstimateOptions, NetBounds};
-    let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 400, false);
-    let net = &p.network();
-    let params = vec![
-        NetParam::factor(net, "parent stiffness", &["p.beta0"]).unwrap(),
-        NetParam::factor(net, "children stiffness", &["c1.beta0", "c2.beta0"]).unwrap(),
-        NetParam::parse(net, "c2.rt").unwrap(),
-    ];
+    use tg1d_core::optim::{estimate, estimate_network, Bounds, EstimateOptions};
+    let (p, params, truth_x, data, bounds) = bifurcation_twin([(0.2, 5.0), (0.2, 5.0)]);
     let set = NetParamSet::new(&p, &params).unwrap();
-    let truth_x = [1.15, 0.9, 0.45];
-    let truth = set.apply(&p, &truth_x).unwrap();
-    let data = twin_data(&truth);
     let o = refs(&data);
-    let bounds: Vec<NetBounds> = params
-        .iter()
-        .zip([(0.2, 5.0), (0.2, 5.0), (-0.9, 0.9)])
-        .map(|(q, (lo, hi))| NetBounds {
-            param: q.clone(),
-            lo: vec![lo],
-            hi: vec![hi],
-        })
-        .collect();
     let run = |log_scale: bool| {
         let opts = EstimateOptions {
             log_scale,

@@ -827,26 +827,12 @@ impl ClinicalOp {
             .collect()
     }
 
-    /// dJ from the tangents of the window integrals (after `finish`).
+    /// dJ from the tangents of the window integrals (after `finish`): each term's residual
+    /// times its value's tangent ([`ClinicalOp::term_tangents`]), summed in term order.
     pub fn tangent_cost(&self, buf: &[f64]) -> f64 {
-        let dval = |i: usize| {
-            let st = &self.sites[i];
-            let b = &buf[3 * i..3 * i + 3];
-            match st.kind {
-                Kind::Flow => b[2] / st.span,
-                Kind::Soft(_) => b[2] / b[1],
-            }
-        };
         let mut dj = 0.0;
-        for (t, r) in self.terms.iter().zip(&self.res) {
-            dj += r * match t {
-                Term::Value { site, .. } => dval(*site),
-                Term::Ratio { num, den, .. } => {
-                    let qb = self.sites[*den].value;
-                    let f = self.sites[*num].value / qb;
-                    (dval(*num) - f * dval(*den)) / qb
-                }
-            };
+        for (r, dv) in self.res.iter().zip(self.term_tangents(buf)) {
+            dj += r * dv;
         }
         dj
     }

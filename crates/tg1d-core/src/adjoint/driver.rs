@@ -63,10 +63,9 @@ pub struct GradientRun {
     next: AVec,
     nw: NetWorkspace,
     ub_final: Vec<[[f64; 2]; 2]>,
-    /// the final state (pressure observations at the last step need its areas)
+    /// the final state `U^{Nt}` (pressure observations at the last step need its areas; also
+    /// [`GradientRun::end_states`])
     final_state: Vec<f64>,
-    /// the final state, always (for [`GradientRun::end_states`])
-    end: Vec<f64>,
     misfit: Option<Misfit>,
     /// every vessel's mesh (the transposed nodal derivative of the fields)
     meshes: Vec<Mesh>,
@@ -205,7 +204,6 @@ impl GradientRun {
             nw: NetWorkspace::for_forward(&setup),
             ub_final: vec![[[0.0; 2]; 2]; setup.n_vessels()],
             final_state: Vec::new(),
-            end: Vec::new(),
             misfit: None,
             meshes,
             beta1: vec![true; setup.n_vessels()],
@@ -352,16 +350,10 @@ impl GradientRun {
             self.setup.check_state(ns, &self.next)?;
             GradientRun::observe(&mut self.ops, &mut self.clin, &self.setup, ns, &self.next);
             self.setup.end_values(&self.next, &mut self.ub_final);
-            self.end.clear();
-            self.end.extend_from_slice(&self.next);
-            // (kept for the pressure data's sources and the viscous step's reverse)
-            if self.ops.iter().any(|(_, op)| op.has_pressure())
-                || self.clin.as_ref().is_some_and(|c| c.has_pressure())
-                || self.setup.any_viscous()
-            {
-                self.final_state.clear();
-                self.final_state.extend_from_slice(&self.next);
-            }
+            // (kept for the pressure data's sources, the viscous step's reverse and
+            // `end_states`)
+            self.final_state.clear();
+            self.final_state.extend_from_slice(&self.next);
         }
         // (the buffer's pages are in now)
         self.store.end_sweep();
@@ -378,12 +370,12 @@ impl GradientRun {
     /// in the network's order: the initial state of a run that continues this one (the
     /// periodic restart of [`crate::optim::estimate_network`]). Empty before the forward sweep.
     pub fn end_states(&self) -> Vec<(Vec<f64>, Vec<f64>)> {
-        if self.end.is_empty() {
+        if self.final_state.is_empty() {
             return Vec::new();
         }
         (0..self.setup.n_vessels())
             .map(|v| {
-                let (a, q) = self.setup.parts(v, &self.end);
+                let (a, q) = self.setup.parts(v, &self.final_state);
                 (a.to_vec(), q.to_vec())
             })
             .collect()
