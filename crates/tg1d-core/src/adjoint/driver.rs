@@ -430,7 +430,7 @@ impl GradientRun {
         let mut aw: Vec<AdjWorkspace> = (0..nv)
             .map(|v| AdjWorkspace::new(self.setup.vessel(v).n))
             .collect();
-        let mut jb = JunctionBars::new(self.setup.max_junction_ends());
+        let mut jb = JunctionBars::new(self.setup.max_junction_ends(), self.setup.n_vessels());
         let mut acc: Vec<GradAcc> = (0..nv)
             .map(|v| {
                 let mut a = GradAcc::new(self.setup.vessel(v));

@@ -4,11 +4,11 @@ use super::kernel::{kernel_vjp, ConstBar, KernelBar, NodeConst};
 use crate::cpu::{dispatch, Level};
 use crate::error::Result;
 use crate::forward::junction::{self, EndEq};
-use crate::forward::net::{end_eq, side_ix, NetSetup};
+use crate::forward::net::{all_compat, end_eq, side_ix, NetSetup};
 use crate::forward::parallel::TwoCores;
 use crate::forward::visco::{self, ViscoLin};
 use crate::forward::{
-    boundary_system, compat, kernel_pass_range, solve2x2_transpose, windkessel_row_jac, BcKind,
+    boundary_system_with, kernel_pass_range, solve2x2_transpose, windkessel_row_jac, BcKind,
     Compat, KernelOut, Setup, Side,
 };
 use crate::simd::{blocks, staggered_stride, AVec, MulAdd, Real};
@@ -130,6 +130,7 @@ fn add_to_samples((k, w): (usize, f64), databar: f64, out: &mut [f64]) {
 fn reverse_boundary(
     s: &Setup,
     side: Side,
+    comp: Compat,
     n: usize,
     a: &[f64],
     q: &[f64],
@@ -140,8 +141,7 @@ fn reverse_boundary(
     acc: &mut GradAcc,
 ) -> Result<()> {
     let (b, _, _, _) = s.side_nodes(side);
-    let sys = boundary_system(s, side, n, a, q)?;
-    let comp = compat(s, side, a, q);
+    let sys = boundary_system_with(s, side, n, a, q, comp)?;
     let (lam_c, lam_o) = (comp.lam_c, comp.lam_o);
     let tbar = solve2x2_transpose(&sys.theta, &xbar);
     // Thetabar = -tbar x^T
@@ -300,9 +300,9 @@ fn reverse_compat(
 /// Scratch of the reverse junction solves (the largest junction's size).
 #[derive(Clone, Debug)]
 pub(crate) struct JunctionBars {
-    /// each end's compatibility condition from `U^n` (the equations' data and the reverse of
-    /// the compatibility row both use it)
-    comp: Vec<Compat>,
+    /// every vessel's ends' compatibility conditions from `U^n` (inlet, outlet; the junction
+    /// equations' data, the boundary systems and the reverse of the compatibility rows use them)
+    ends: Vec<[Compat; 2]>,
     eq: Vec<EndEq>,
     xa: Vec<f64>,
     xq: Vec<f64>,
@@ -313,9 +313,13 @@ pub(crate) struct JunctionBars {
 }
 
 impl JunctionBars {
-    pub fn new(k: usize) -> JunctionBars {
+    /// Scratch for junctions of at most `k` ends in a network of `nv` vessels.
+    pub fn new(k: usize, nv: usize) -> JunctionBars {
         JunctionBars {
-            comp: Vec::with_capacity(k),
+            ends: vec![Compat::default(); nv]
+                .into_iter()
+                .map(|c| [c, c])
+                .collect(),
             eq: vec![EndEq::default(); k],
             xa: vec![0.0; k],
             xq: vec![0.0; k],
@@ -437,18 +441,16 @@ pub(crate) fn reverse_net_step(
         }
         None => reverse_interiors(ns, bl, 0, ws, u, bar_next, bar, acc),
     }
+    // every end's compatibility condition, at once (as the forward step computes them)
+    all_compat(ns, u, &mut jb.ends);
     // junctions
     for js in &ns.junctions {
         let k = js.ends.len();
         let pref = ns.vessels[js.ends[0].0].pext;
-        jb.comp.clear();
         for (m, &(v, side)) in js.ends.iter().enumerate() {
             let s = &ns.vessels[v];
-            let (a, q) = ns.parts(v, u);
             let b = s.side_nodes(side).0;
-            let comp = compat(s, side, a, q);
-            jb.eq[m] = end_eq(s, side, &comp, pref);
-            jb.comp.push(comp);
+            jb.eq[m] = end_eq(s, side, &jb.ends[v][side_ix(side)], pref);
             let x = ub_next[v][side_ix(side)];
             jb.xa[m] = x[0];
             jb.xq[m] = x[1];
@@ -474,7 +476,7 @@ pub(crate) fn reverse_net_step(
             let x = Vector2::new(jb.xa[m], jb.xq[m]);
             let (ab, qb) = bl.parts_mut(v, bar);
             let acc_v = &mut acc[v];
-            let comp = &jb.comp[m];
+            let comp = &jb.ends[v][side_ix(side)];
             reverse_compat(s, side, a, q, comp, x, jb.lc[m], 0.0, 0.0, ab, qb, acc_v);
             // the pressure Pi_m through the wall law at the end node
             let p = junction::end_pi(&jb.eq[m], x[0], x[1], ns.rho, js.total);
@@ -503,6 +505,7 @@ pub(crate) fn reverse_net_step(
                 reverse_boundary(
                     s,
                     side,
+                    jb.ends[v][side_ix(side)],
                     n,
                     a,
                     q,

@@ -4,6 +4,7 @@
 
 use super::{BcKind, Setup, Side};
 use crate::error::{Result, Tg1dError};
+use crate::simd::{F64x4, Real};
 use crate::wall_law::{self, characteristics};
 use nalgebra::{Matrix2, Vector2};
 
@@ -21,7 +22,7 @@ pub(crate) struct BoundarySystem {
 /// The compatibility condition of one end (docs/model.md §4): the outgoing
 /// pseudo-characteristic extrapolated from `U^n`, `l_out . U^{n+1} = l_out . e`, with
 /// `l_out = (-lam_o, 1)` the left eigenvector of the outgoing speed `lam_c`.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Compat {
     /// the outgoing speed (`lambda2` at z = 0, `lambda1` at z = L)
     pub lam_c: f64,
@@ -47,6 +48,75 @@ pub(crate) fn compat(s: &Setup, side: Side, a: &[f64], q: &[f64]) -> Compat {
     Compat { lam_c, lam_o, e }
 }
 
+/// One end of [`compat4`]: its vessel, its side, and the vessel's state `(a, q)` at step n.
+pub(crate) type EndRef<'a> = (&'a Setup, Side, &'a [f64], &'a [f64]);
+
+/// [`compat`] of four ends at once, lane by lane the same operations in the same order (so the
+/// same bits as four calls): the two divisions and two square roots of each end, which are a
+/// latency-bound chain one end at a time, run as vector instructions of four lanes.
+#[inline]
+pub(crate) fn compat4(ends: &[EndRef<'_>; 4]) -> [Compat; 4] {
+    let mut g = [[0.0f64; 4]; 16];
+    let mut half = true;
+    for (l, &(s, side, a, q)) in ends.iter().enumerate() {
+        let (b, nb, h, sigma) = s.side_nodes(side);
+        let vals = [
+            a[b], q[b], s.a0[b], s.b0[b], s.da0[b], s.db0[b], a[nb], q[nb], sigma, h, s.sc.alpha,
+            s.sc.beta1, s.sc.kr, s.sc.rho, s.dt, 0.0,
+        ];
+        for (k, v) in vals.into_iter().enumerate() {
+            g[k][l] = v;
+        }
+        half &= s.sc.beta1 == 0.5;
+    }
+    let x = |k: usize| F64x4(g[k]);
+    let (a, q, a0, b0, da0, db0, anb, qnb) = (x(0), x(1), x(2), x(3), x(4), x(5), x(6), x(7));
+    let (sigma, h, alpha, beta1, kr, rho, dt) = (x(8), x(9), x(10), x(11), x(12), x(13), x(14));
+    let one = F64x4::splat(1.0);
+    // char_parts
+    let ia = one / a;
+    let u = q * ia;
+    let r = a / a0;
+    let p = if half {
+        r.sqrt()
+    } else {
+        F64x4(std::array::from_fn(|l| {
+            wall_law::pow_b1(r.0[l], beta1.0[l])
+        }))
+    };
+    let irho = one / rho;
+    let c2 = b0 * beta1 * p * irho;
+    let sq = (c2 + alpha * (alpha - one) * u * u).sqrt();
+    let gg = c2 * r;
+    // characteristics
+    let lambda1 = alpha * u + sq;
+    let lambda2 = alpha * u - sq;
+    let s2 = kr * u - gg * da0 + a * (p - one) * irho * db0;
+    let inlet = |l: usize| matches!(ends[l].1, Side::Inlet);
+    let lam_c = F64x4(std::array::from_fn(|l| {
+        if inlet(l) {
+            lambda2.0[l]
+        } else {
+            lambda1.0[l]
+        }
+    }));
+    let lam_o = F64x4(std::array::from_fn(|l| {
+        if inlet(l) {
+            lambda1.0[l]
+        } else {
+            lambda2.0[l]
+        }
+    }));
+    let k = sigma * lam_c * dt / h;
+    let e0 = a - k * (anb - a) - F64x4::splat(0.0);
+    let e1 = q - k * (qnb - q) - dt * s2;
+    std::array::from_fn(|l| Compat {
+        lam_c: lam_c.0[l],
+        lam_o: lam_o.0[l],
+        e: Vector2::new(e0.0[l], e1.0[l]),
+    })
+}
+
 /// Build the boundary system of `side` for step n from the state `(a, q)` at step n (an end
 /// with a condition; junction ends are solved by [`junction`]).
 pub(crate) fn boundary_system(
@@ -56,10 +126,24 @@ pub(crate) fn boundary_system(
     a: &[f64],
     q: &[f64],
 ) -> Result<BoundarySystem> {
+    boundary_system_with(s, side, n, a, q, compat(s, side, a, q))
+}
+
+/// [`boundary_system`] from the end's compatibility condition `c` (`compat(s, side, a, q)`,
+/// computed beforehand: the network step computes every end's at once).
+#[inline]
+pub(crate) fn boundary_system_with(
+    s: &Setup,
+    side: Side,
+    n: usize,
+    a: &[f64],
+    q: &[f64],
+    c: Compat,
+) -> Result<BoundarySystem> {
     let (b, _, _, _) = s.side_nodes(side);
     let Compat {
         lam_c, lam_o, e, ..
-    } = compat(s, side, a, q);
+    } = c;
     let l_out = Vector2::new(-lam_o, 1.0);
     let bc = s.bc(side);
     let wts = bc.weights(n);

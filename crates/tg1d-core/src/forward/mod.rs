@@ -15,7 +15,8 @@ use crate::model::{Condition, Problem};
 use crate::simd::{blocks, AVec, Real};
 use crate::wall_law::{characteristics, kernel, NodeInput, Scalars};
 pub(crate) use boundary::{
-    boundary_system, compat, solve2x2, solve2x2_transpose, windkessel_row_jac, Compat,
+    boundary_system, boundary_system_with, compat, compat4, solve2x2, solve2x2_transpose,
+    windkessel_row_jac, Compat, EndRef,
 };
 pub(crate) use kernel::{kernel_pass, kernel_pass_checked, kernel_pass_range, KernelOut};
 pub use tridiag::MassFactor;
@@ -965,6 +966,48 @@ mod tests {
                         "node {i}: {x} vs {y}"
                     );
                 }
+            }
+        }
+    }
+
+    /// Four ends at once are four ends one by one, bit for bit: lanes of different vessels
+    /// (beta1 1/2 and 0.6, so the square root and the general power), both sides, states with a
+    /// negative flux.
+    #[test]
+    fn four_compatibility_conditions_at_once_are_four_one_by_one_bitwise() {
+        let (p5, p6) = (
+            problem(0.5, Condition::NonReflecting),
+            problem(0.6, Condition::NonReflecting),
+        );
+        let (s5, s6) = (Setup::new(&p5).unwrap(), Setup::new(&p6).unwrap());
+        let a = [0.83, 0.7, 0.65, 0.7, 0.69];
+        let q = [3.0, 2.0, -1.0, 0.5, -0.1];
+        let bits = |c: &Compat| [c.lam_c, c.lam_o, c.e[0], c.e[1]].map(f64::to_bits);
+        let lanes: [[(&Setup, Side); 4]; 3] = [
+            [
+                (&s5, Side::Inlet),
+                (&s5, Side::Outlet),
+                (&s5, Side::Outlet),
+                (&s5, Side::Inlet),
+            ],
+            [
+                (&s6, Side::Inlet),
+                (&s5, Side::Outlet),
+                (&s6, Side::Outlet),
+                (&s5, Side::Inlet),
+            ],
+            [
+                (&s6, Side::Outlet),
+                (&s6, Side::Inlet),
+                (&s6, Side::Inlet),
+                (&s6, Side::Outlet),
+            ],
+        ];
+        for l in lanes {
+            let ends: [EndRef<'_>; 4] = l.map(|(s, side)| (s, side, &a[..], &q[..]));
+            let four = compat4(&ends);
+            for (k, (s, side)) in l.iter().enumerate() {
+                assert_eq!(bits(&four[k]), bits(&compat(s, *side, &a, &q)), "lane {k}");
             }
         }
     }

@@ -17,8 +17,9 @@
 use super::junction::{self, EndEq};
 use super::parallel::TwoCores;
 use super::{
-    assemble_rhs, assemble_rhs_with, boundary_system, compat, kernel_pass, kernel_pass_checked,
-    solve2x2, BcKind, Compat, ElemGeom, KernelConsts, NodeConsts, Setup, Side, Workspace,
+    assemble_rhs, assemble_rhs_with, boundary_system, boundary_system_with, compat, compat4,
+    kernel_pass, kernel_pass_checked, solve2x2, BcKind, Compat, ElemGeom, EndRef, KernelConsts,
+    NodeConsts, Setup, Side, Workspace,
 };
 use crate::error::{Result, Tg1dError};
 use crate::model::Problem;
@@ -361,6 +362,8 @@ pub struct NetWorkspace {
     pub(crate) fws: Option<Workspace>,
     /// end values `[U_0^{n+1}, U_N^{n+1}]` of every vessel
     pub(crate) ub: Vec<[[f64; 2]; 2]>,
+    /// every vessel's ends' compatibility conditions from `U^n` (inlet, outlet; the fused step)
+    pub(crate) ends: Vec<[Compat; 2]>,
     pub(crate) jeq: Vec<EndEq>,
     pub(crate) ja: Vec<f64>,
     pub(crate) jq: Vec<f64>,
@@ -389,6 +392,7 @@ impl NetWorkspace {
             ws: vec![],
             fws: None,
             ub: vec![[[0.0; 2]; 2]; s.vessels.len()],
+            ends: vec![[Compat::default(); 2]; s.vessels.len()],
             jeq: vec![EndEq::default(); k],
             ja: vec![0.0; k],
             jq: vec![0.0; k],
@@ -484,6 +488,58 @@ pub(crate) fn vessel_boundaries(
     Ok(())
 }
 
+/// [`vessel_boundaries`] from the ends' compatibility conditions `c` (inlet, outlet) computed
+/// beforehand ([`all_compat`]).
+#[inline]
+fn vessel_boundaries_from(
+    s: &Setup,
+    ub: &mut [[f64; 2]; 2],
+    n: usize,
+    a: &[f64],
+    q: &[f64],
+    c: &[Compat; 2],
+) -> Result<()> {
+    for side in [Side::Inlet, Side::Outlet] {
+        if s.bc(side).kind != BcKind::Junction {
+            let sys = boundary_system_with(s, side, n, a, q, c[side_ix(side)])?;
+            let x = solve2x2(&sys.theta, &sys.t);
+            ub[side_ix(side)] = [x[0], x[1]];
+        }
+    }
+    Ok(())
+}
+
+/// Every end's compatibility condition from `U^n`, into `out` (inlet, outlet per vessel): one
+/// loop of independent, latency-bound evaluations (two divisions and two square roots each)
+/// that the processor overlaps, instead of one at a time between the ends' systems. The same
+/// operations as [`compat`] at each end, so the same bits.
+#[inline]
+pub(crate) fn all_compat(ns: &NetSetup, u: &[f64], out: &mut [[Compat; 2]]) {
+    let nv = ns.vessels.len();
+    let end = |v: usize, side: Side| -> EndRef<'_> {
+        let (a, q) = ns.parts(v, u);
+        (&ns.vessels[v], side, a, q)
+    };
+    // two vessels (four ends) at a time, the last odd vessel alone
+    let mut v = 0;
+    while v + 2 <= nv {
+        let c = compat4(&[
+            end(v, Side::Inlet),
+            end(v, Side::Outlet),
+            end(v + 1, Side::Inlet),
+            end(v + 1, Side::Outlet),
+        ]);
+        out[v] = [c[0], c[1]];
+        out[v + 1] = [c[2], c[3]];
+        v += 2;
+    }
+    if v < nv {
+        let s = &ns.vessels[v];
+        let (a, q) = ns.parts(v, u);
+        out[v] = [compat(s, Side::Inlet, a, q), compat(s, Side::Outlet, a, q)];
+    }
+}
+
 /// Phase 3 of a step for vessel v: the interior from the end values `ub`.
 #[inline]
 pub(crate) fn vessel_interior(
@@ -543,7 +599,6 @@ pub(crate) fn solve_junction(
     u: &[f64],
 ) -> Result<()> {
     let js = &ns.junctions[j];
-    let k = js.ends.len();
     let pref = ns.vessels[js.ends[0].0].pext;
     for (m, &(v, side)) in js.ends.iter().enumerate() {
         let s = &ns.vessels[v];
@@ -551,6 +606,33 @@ pub(crate) fn solve_junction(
         nw.jeq[m] = end_eq(s, side, &compat(s, side, a, q), pref);
         nw.ja[m] = a[s.side_nodes(side).0];
     }
+    junction_root(ns, nw, j, n)
+}
+
+/// [`solve_junction`] from the ends' compatibility conditions in `nw.ends` ([`all_compat`]).
+fn solve_junction_from(
+    ns: &NetSetup,
+    nw: &mut NetWorkspace,
+    j: usize,
+    n: usize,
+    u: &[f64],
+) -> Result<()> {
+    let js = &ns.junctions[j];
+    let pref = ns.vessels[js.ends[0].0].pext;
+    for (m, &(v, side)) in js.ends.iter().enumerate() {
+        let s = &ns.vessels[v];
+        nw.jeq[m] = end_eq(s, side, &nw.ends[v][side_ix(side)], pref);
+        nw.ja[m] = u[ns.offs[v] + s.side_nodes(side).0];
+    }
+    junction_root(ns, nw, j, n)
+}
+
+/// Junction j's Newton solve from the end data in `nw.jeq` and the start `nw.ja`, its root
+/// into `nw.ub`.
+#[inline]
+fn junction_root(ns: &NetSetup, nw: &mut NetWorkspace, j: usize, n: usize) -> Result<()> {
+    let js = &ns.junctions[j];
+    let k = js.ends.len();
     junction::newton(
         &nw.jeq[..k],
         ns.rho,
@@ -607,13 +689,14 @@ fn fused_step(
     un: &mut [f64],
 ) -> Result<()> {
     let nv = ns.vessels.len();
+    all_compat(ns, u, &mut nw.ends);
     for v in 0..nv {
         let (a, q) = ns.parts(v, u);
-        vessel_boundaries(&ns.vessels[v], &mut nw.ub[v], n, a, q)
+        vessel_boundaries_from(&ns.vessels[v], &mut nw.ub[v], n, a, q, &nw.ends[v])
             .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
     }
     for j in 0..ns.junctions.len() {
-        solve_junction(ns, nw, j, n, u)?;
+        solve_junction_from(ns, nw, j, n, u)?;
     }
     let (f, fws) = (ns.fused.as_ref().unwrap(), nw.fws.as_mut().unwrap());
     let (fo, nt) = (ns.fo, f.n);
