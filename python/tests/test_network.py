@@ -410,3 +410,31 @@ def test_log_scale_recovers_the_twin_and_a_single_vessel_refuses_it():
                               tg1d.Windkessel(r1=100.0, c=1e-4, r2=1e3), dt=2e-4, n_steps=250)
         o = tg1d.Observations(z=[5.0], t=[0.01, 0.02], flux=[[1.0], [2.0]])
         tg1d.estimate(single, o, params={"r2": (10.0, 1e4)}, log_scale=True)
+
+
+def test_gauss_newton_recovers_the_twin_in_fewer_iterations_and_bad_methods_are_named():
+    """``method="gauss_newton"``: the noise-free twin of a resistance and a reflection coefficient
+    (scaled in its logarithm and linearly) comes back to
+    1e-8 in fewer iterations than L-BFGS needs to 1e-4, with one tangent run per component and
+    iteration (``njev``); an unknown method and the periodic restart with it are refused by
+    name."""
+    problem = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
+    truth = problem.with_params(**{"c1.r1": 1800.0, "c2.rt": 0.45})
+    sim = truth.simulate(every=20)
+    obs = []
+    for name in problem.network.names:
+        s = sim[name]
+        idx = [s.z.size // 4, s.z.size // 2, (3 * s.z.size) // 4]
+        obs.append(tg1d.Observations(z=s.z[idx], t=sim.t[1:], flux=s.flux[1:, idx], vessel=name))
+    params = {"c1.r1": (100.0, 1e5), "c2.rt": (-0.9, 0.9)}
+    gn = tg1d.estimate(problem, obs, params=params, method="gauss_newton", log_scale=True)
+    lb = tg1d.estimate(problem, obs, params=params, log_scale=True)
+    assert gn.success and lb.success
+    assert float(gn.params["c1.r1"]) == pytest.approx(1800.0, rel=1e-8)
+    assert float(gn.params["c2.rt"]) == pytest.approx(0.45, rel=1e-8)
+    assert gn["nit"] < lb["nit"]
+    assert gn["njev"] == 2 * (gn["nit"] + 1)
+    with pytest.raises(tg1d.InputError, match='method.*"newton".*"lbfgs" or "gauss_newton"'):
+        tg1d.estimate(problem, obs, params=params, method="newton")
+    with pytest.raises(tg1d.InputError, match="restart_every.*L-BFGS"):
+        tg1d.estimate(problem, obs, params=params, method="gauss_newton", restart_every=1)

@@ -17,7 +17,7 @@ __all__ = ["EstimateResult", "estimate", "estimate_batch", "load_result", "DEFAU
 
 #: keyword-only options of :func:`estimate`
 OPTIONS = ("gtol", "ftol", "maxcor", "maxls", "global_search", "regularization", "memory_budget",
-           "restart_every", "log_scale")
+           "restart_every", "log_scale", "method")
 
 _FORMAT = "tg1d-estimate-result"
 _FORMAT_VERSION = 1
@@ -275,6 +275,7 @@ def estimate(
     memory_budget: Optional[int] = DEFAULT,
     restart_every: Optional[int] = DEFAULT,
     log_scale: Optional[bool] = DEFAULT,
+    method: Optional[str] = DEFAULT,
     progress: bool = False,
     scan_progress: Optional[bool] = None,
     **unknown: Any,
@@ -343,6 +344,15 @@ def estimate(
         scale every parameter component with bounds ``0 < lo < hi < inf`` in its logarithm
         rather than linearly between its bounds (the solver's steps and stopping tests are then
         in ``ln(theta / lo) / ln(hi / lo)``): resistances or stiffnesses bounded over decades
+    method : "lbfgs" (default) or "gauss_newton" (networks only)
+        the local search: the projected L-BFGS on the adjoint gradient (one forward and one
+        backward sweep per gradient, whatever the number of parameters), or damped Gauss–Newton
+        (Levenberg–Marquardt) with the Jacobian of the residuals from one tangent-linear run per
+        parameter component (docs/model.md §6, "Gauss–Newton"): each iteration costs about as
+        many gradients as there are components, and on least-squares fits with small residuals
+        and a wide spread of curvatures (noise-free twins) it needs far fewer iterations. It
+        uses ``max_iter``, ``gtol``, ``ftol``, ``maxls`` (trials per iteration) and
+        ``log_scale``; ``njev`` counts its tangent runs; ``restart_every`` is refused
     progress : bool, default False
         print one line per iteration on ``sys.stderr`` (iteration, objective, projected-gradient
         norm, forward runs so far), and one when the global scan ends (its points, how many
@@ -376,7 +386,7 @@ def estimate(
 
     options = _given(gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls, global_search=global_search,
                      regularization=regularization, memory_budget=memory_budget,
-                     restart_every=restart_every, log_scale=log_scale)
+                     restart_every=restart_every, log_scale=log_scale, method=method)
     if scan_progress is None:
         scan_progress = bool(progress)
     elif not isinstance(scan_progress, (bool, np.bool_)):
@@ -432,6 +442,7 @@ def estimate_batch(
     memory_budget: Optional[int] = DEFAULT,
     restart_every: Optional[int] = DEFAULT,
     log_scale: Optional[bool] = DEFAULT,
+    method: Optional[str] = DEFAULT,
     **unknown: Any,
 ) -> List[Any]:
     """Run many independent estimations in parallel on all cores (the GIL released).
@@ -464,7 +475,7 @@ def estimate_batch(
         packed.append((p, o, _plain(params), _plain(x0)))
     options = _given(max_iter=max_iter, gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls,
                      global_search=global_search, regularization=regularization, memory_budget=memory_budget,
-                     restart_every=restart_every, log_scale=log_scale)
+                     restart_every=restart_every, log_scale=log_scale, method=method)
     if not isinstance(progress, (bool, np.bool_)):
         raise _tg1d.InputTypeError(
             f"invalid input `progress`: must be True or False; got a {type(progress).__name__}")

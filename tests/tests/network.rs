@@ -995,6 +995,149 @@ fn the_log_scaled_twin_recovers_the_truth_and_reports_the_gradient_in_own_units(
     );
 }
 
+/// Damped Gauss–Newton (`Method::GaussNewton`, docs/model.md §6): (1) its gradient `S^T r`
+/// is the adjoint gradient, with waveform flux and pressure rows and clinical rows (a cuff, a
+/// mean flow, a flow split) that do not fit, so every kind of residual counts; (2) it brings the
+/// noise-free bifurcation twin back to 1e-8 in a few iterations, fewer than L-BFGS takes to
+/// 1e-4, with the bounds kept at every trial; (3) it refuses the periodic restart, and a single
+/// vessel refuses the method, naming the option.
+#[test]
+fn gauss_newton_has_the_adjoint_gradient_and_recovers_the_twin_in_few_iterations() {
+    use tg1d_core::adjoint::gradient_network;
+    use tg1d_core::clinical::{Clinical, CuffPressure, FlowSplit, MeanFlow, DEFAULT_SHARPNESS};
+    use tg1d_core::optim::{estimate, estimate_network, Bounds, EstimateOptions, Method};
+    let (p, params, truth_x, data, bounds) = bifurcation_twin([(0.5, 2.0), (0.5, 2.0)]);
+    let set = NetParamSet::new(&p, &params).unwrap();
+    let gn = EstimateOptions {
+        method: Method::GaussNewton,
+        ..EstimateOptions::default()
+    };
+    // (1) every kind of row, none of them fitting
+    let t_end = p.dt() * p.n_steps() as f64;
+    let mut mixed = data.clone();
+    let (v1, o1) = mixed[1].clone();
+    let m = o1.nt() * o1.nz();
+    let pressure: Vec<f64> = (0..m)
+        .map(|k| PEXT + 2.0e3 + 10.0 * (k % 7) as f64)
+        .collect();
+    let o1 = o1.with_pressure(pressure, vec![1e-3; m]).unwrap();
+    mixed[1] = (v1, o1);
+    let (v0, o0) = mixed[0].clone();
+    let o0 = o0
+        .with_clinical(vec![
+            Clinical::Cuff(CuffPressure {
+                z: 0.5,
+                window: (0.0, t_end),
+                systolic: PEXT + 3.0e3,
+                diastolic: PEXT - 1.0e3,
+                weight_systolic: 1e-3,
+                weight_diastolic: 1e-3,
+                sharpness: DEFAULT_SHARPNESS,
+            }),
+            Clinical::MeanFlow(MeanFlow {
+                z: 0.3,
+                window: (0.0, t_end),
+                value: 0.5,
+                weight: 2.0,
+            }),
+        ])
+        .unwrap();
+    mixed[0] = (v0, o0);
+    let (v2, o2) = mixed[2].clone();
+    let o2 = o2
+        .with_clinical(vec![Clinical::FlowSplit(FlowSplit {
+            z: 0.4,
+            window: (0.0, t_end),
+            reference_vessel: Some("p".into()),
+            reference_z: 0.5,
+            fraction: 0.3,
+            weight: 5.0,
+        })])
+        .unwrap();
+    mixed[2] = (v2, o2);
+    let om = refs(&mixed);
+    let at_start = EstimateOptions {
+        max_iter: 0,
+        ..gn.clone()
+    };
+    let r0 = estimate_network(&p, &om, &bounds, None, &at_start, None).unwrap();
+    let (m0, g, _) = gradient_network(&p, &om, None).unwrap();
+    let gt = set.pullback(&p, &g).unwrap();
+    // (the tangent runs' J sums the same terms as the forward run's, not in the same order)
+    assert!(
+        (r0.fun - m0.j).abs() <= 1e-12 * m0.j,
+        "J from the tangent runs {} vs the forward run's {}",
+        r0.fun,
+        m0.j
+    );
+    for (a, b) in r0.jac.iter().zip(&gt) {
+        assert!(
+            (a - b).abs() <= 1e-9 * b.abs(),
+            "S^T r {:?} vs the adjoint {gt:?}",
+            r0.jac
+        );
+    }
+    // (2) the noise-free twin
+    let o = refs(&data);
+    let checked = std::sync::Arc::new(std::sync::Mutex::new(true));
+    let ok = checked.clone();
+    let (lo, hi): (Vec<f64>, Vec<f64>) = bounds.iter().map(|b| (b.lo[0], b.hi[0])).unzip();
+    let cb: tg1d_core::optim::estimate::Callback = Box::new(move |info| {
+        let inside = info
+            .x
+            .iter()
+            .zip(lo.iter().zip(&hi))
+            .all(|(x, (l, h))| l <= x && x <= h);
+        *ok.lock().unwrap() &= inside;
+        true
+    });
+    let res = estimate_network(&p, &o, &bounds, None, &gn, Some(cb)).unwrap();
+    let lb = estimate_network(&p, &o, &bounds, None, &EstimateOptions::default(), None).unwrap();
+    println!(
+        "Gauss-Newton: x {:?}, {} iterations, {} forward runs, {} tangent runs, {}; L-BFGS: {} iterations, {} forward runs, {} gradients",
+        res.x, res.nit, res.nfev, res.njev, res.message, lb.nit, lb.nfev, lb.njev
+    );
+    assert!(res.success, "{}", res.message);
+    assert!(*checked.lock().unwrap(), "an iterate left the bounds");
+    for (x, t) in res.x.iter().zip(truth_x) {
+        assert!((x / t - 1.0).abs() < 1e-8, "{:?} vs {truth_x:?}", res.x);
+    }
+    assert!(
+        res.nit <= 10 && res.nit < lb.nit,
+        "{} vs {}",
+        res.nit,
+        lb.nit
+    );
+    assert_eq!(res.njev, 3 * (res.nit + 1));
+    assert_eq!(res.history.len(), res.nit as usize + 1);
+    // (3) what it refuses
+    let e = estimate_network(
+        &p,
+        &o,
+        &bounds,
+        None,
+        &EstimateOptions {
+            restart_every: 1,
+            ..gn.clone()
+        },
+        None,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("restart_every"), "{e}");
+    let sp = tg1d_tests::small_problem(0.5, tg1d_tests::Ends::FluxWindkessel, 60);
+    let so = tg1d_tests::small_observations(&sp);
+    let b = [Bounds {
+        param: tg1d_core::params::Param::R2,
+        lo: vec![1e3],
+        hi: vec![1e6],
+    }];
+    let e = estimate(&sp, &so, &b, None, &gn, None).unwrap_err();
+    assert!(
+        e.to_string().contains("method") && e.to_string().contains("one-vessel network"),
+        "{e}"
+    );
+}
+
 /// Flux at four sections of every vessel, every 20 steps: `truth`'s own model values.
 fn twin_data(truth: &NetProblem) -> Vec<(usize, Observations)> {
     flux_data(truth, &net_obs(truth))

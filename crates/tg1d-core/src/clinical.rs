@@ -413,6 +413,9 @@ pub struct ClinicalRow {
     pub quantity: Quantity,
     /// its weight
     pub weight: f64,
+    /// the measured value `d`
+    #[serde(default)]
+    pub datum: f64,
 }
 
 /// A misfit term: `1/2 w^2 (f - d)^2` with `f` one site's value or the ratio of two.
@@ -809,11 +812,14 @@ impl ClinicalOp {
         self.terms
             .iter()
             .map(|t| {
-                let (site, w2, quantity) = match t {
+                let (site, w2, quantity, datum) = match t {
                     Term::Value {
-                        site, w2, quantity, ..
-                    } => (*site, *w2, *quantity),
-                    Term::Ratio { num, w2, .. } => (*num, *w2, Quantity::FlowSplit),
+                        site,
+                        w2,
+                        quantity,
+                        d,
+                    } => (*site, *w2, *quantity, *d),
+                    Term::Ratio { num, w2, d, .. } => (*num, *w2, Quantity::FlowSplit, *d),
                 };
                 let st = &self.sites[site];
                 ClinicalRow {
@@ -822,6 +828,7 @@ impl ClinicalOp {
                     z: st.z,
                     quantity,
                     weight: w2.sqrt(),
+                    datum,
                 }
             })
             .collect()

@@ -193,7 +193,7 @@ fn check_size(p: usize) -> Result<()> {
 
 /// Weights (0 for NaN data) and noise per row, in the order of [`column`]: every set's area
 /// rows, then every set's flux rows, then the pressure rows of the sets that have pressure.
-fn rows_of(sets: &[&Observations], noise: &Noise) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn rows_of(sets: &[&Observations], noise: &Noise) -> (Vec<f64>, Vec<f64>) {
     let mut wv = Vec::new();
     let mut sv = Vec::new();
     let mut rows = |d: &[f64], w: &[f64], sd: f64| {
@@ -216,9 +216,26 @@ fn rows_of(sets: &[&Observations], noise: &Noise) -> (Vec<f64>, Vec<f64>) {
     (wv, sv)
 }
 
+/// The data in the order of [`rows_of`] (NaN where not measured).
+pub(crate) fn data_of(sets: &[&Observations]) -> Vec<f64> {
+    let mut d = Vec::new();
+    for o in sets {
+        d.extend_from_slice(&o.area);
+    }
+    for o in sets {
+        d.extend_from_slice(&o.flux);
+    }
+    for o in sets {
+        if let Some(pd) = &o.pressure {
+            d.extend_from_slice(pd);
+        }
+    }
+    d
+}
+
 /// A tangent run's model-value sensitivities as one column (the order of [`rows_of`], then
 /// the clinical values of [`clinical_rows`]).
-fn column(t: &TangentRun) -> Vec<f64> {
+pub(crate) fn column(t: &TangentRun) -> Vec<f64> {
     let mut c = Vec::with_capacity(
         t.d_area.len() + t.d_flux.len() + t.d_pressure.len() + t.d_clinical.len(),
     );

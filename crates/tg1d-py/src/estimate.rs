@@ -213,7 +213,7 @@ pub(crate) fn start_of(
 }
 
 /// The options `estimate` and `estimate_batch` take besides their arguments.
-pub(crate) const OPTIONS: [&str; 10] = [
+pub(crate) const OPTIONS: [&str; 11] = [
     "max_iter",
     "gtol",
     "ftol",
@@ -224,6 +224,7 @@ pub(crate) const OPTIONS: [&str; 10] = [
     "memory_budget",
     "restart_every",
     "log_scale",
+    "method",
 ];
 
 /// The memory budget an estimation uses.
@@ -280,6 +281,14 @@ pub(crate) fn options_of(
             "memory_budget" => budget = Budget::Given(opt_count(v, "memory_budget")?),
             "restart_every" => opts.restart_every = opt_count(v, "restart_every")?.unwrap_or(0),
             "log_scale" => opts.log_scale = flag_or(v, "log_scale", false)?,
+            "method" => {
+                if let Some(v) = v.filter(|v| !v.is_none()) {
+                    let name: String = v.extract().map_err(|_| {
+                        input_err("method", "must be a string: \"lbfgs\" or \"gauss_newton\"")
+                    })?;
+                    opts.method = tg1d_core::optim::Method::from_name(&name)?;
+                }
+            }
             _ => {
                 return Err(input_err(
                     name.clone(),

@@ -33,6 +33,8 @@ pub struct TangentRun {
     pub flux: Vec<f64>,
     /// tangent of the model pressures at the observations (empty without pressure data)
     pub d_pressure: Vec<f64>,
+    /// the model pressures at the observations (empty without pressure data)
+    pub pressure: Vec<f64>,
     /// every measured clinical value (docs/model.md §5.1): what and where it is, its weight
     pub clinical: Vec<crate::clinical::ClinicalRow>,
     /// their model values at the base point
@@ -636,6 +638,7 @@ fn run_tangent(
         area: Vec::new(),
         flux: Vec::new(),
         d_pressure: Vec::new(),
+        pressure: Vec::new(),
         clinical: Vec::new(),
         clinical_values: Vec::new(),
         d_clinical: Vec::new(),
@@ -648,6 +651,7 @@ fn run_tangent(
         out.d_area.extend(dma);
         out.d_flux.extend(dmq);
         out.d_pressure.extend(dmp);
+        out.pressure.extend_from_slice(op.model_pressure());
     }
     if let Some(c) = &clin {
         out.dj += c.tangent_cost(&dclin);

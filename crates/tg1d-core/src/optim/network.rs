@@ -12,7 +12,7 @@
 //! "Estimation from the periodic state"): every `k`-th gradient at an accepted point makes that
 //! run's end state the start of every later run, and the solver re-evaluates at its point.
 
-use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Progress, Scaling};
+use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Method, Progress, Scaling};
 use super::projected_lbfgs::{ProjectedLbfgs, Termination};
 use crate::adjoint::{misfit_network, GradientRun, InputVector};
 use crate::error::{Result, Tg1dError};
@@ -206,10 +206,14 @@ impl Gradient for NetObjective<'_> {
 }
 
 /// The parameter set, the bounds over theta and the start.
-type Layout = (NetParamSet, Vec<f64>, Vec<f64>, Vec<f64>);
+pub(super) type Layout = (NetParamSet, Vec<f64>, Vec<f64>, Vec<f64>);
 
 /// Check the bounds and the start, and lay them out over theta.
-fn layout(base: &NetProblem, bounds: &[NetBounds], x0: Option<Vec<f64>>) -> Result<Layout> {
+pub(super) fn layout(
+    base: &NetProblem,
+    bounds: &[NetBounds],
+    x0: Option<Vec<f64>>,
+) -> Result<Layout> {
     let params: Vec<NetParam> = bounds.iter().map(|b| b.param.clone()).collect();
     let set = NetParamSet::new(base, &params)?;
     let names = set.names(&base.network);
@@ -284,6 +288,9 @@ pub fn estimate_network(
     opts: &EstimateOptions,
     callback: Option<Callback>,
 ) -> Result<NetEstimateResult> {
+    if opts.method == Method::GaussNewton {
+        return super::gauss_newton::estimate_network_gn(base, obs, bounds, x0, opts, callback);
+    }
     let (set, lo, hi, x0) = layout(base, bounds, x0)?;
     let scaling = if opts.log_scale {
         Scaling::new_log(&lo, &hi, &x0)

@@ -82,6 +82,38 @@ pub struct EstimateOptions {
     /// is then `ln(theta / lo) / ln(hi / lo)`; its stopping tests and steps are in those units)
     #[serde(default)]
     pub log_scale: bool,
+    /// networks only: the local search's method (projected L-BFGS, or damped Gauss–Newton:
+    /// [`crate::optim::gauss_newton`])
+    #[serde(default)]
+    pub method: Method,
+}
+
+impl Method {
+    /// The method named `name` (`"lbfgs"` or `"gauss_newton"`), or an error listing them.
+    pub fn from_name(name: &str) -> Result<Method> {
+        match name {
+            "lbfgs" => Ok(Method::Lbfgs),
+            "gauss_newton" => Ok(Method::GaussNewton),
+            _ => Err(Tg1dError::input(
+                "method",
+                format!("{name:?} is not a method -- give \"lbfgs\" or \"gauss_newton\""),
+            )),
+        }
+    }
+}
+
+/// The local search of a network estimation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// the projected L-BFGS with the adjoint gradient (one forward and one backward sweep per
+    /// gradient, whatever the number of parameters)
+    #[default]
+    Lbfgs,
+    /// damped Gauss–Newton (Levenberg–Marquardt) with the Jacobian from one tangent-linear run
+    /// per parameter component, for least-squares misfits with few parameters and a wide spread
+    /// of curvatures
+    GaussNewton,
 }
 
 impl Default for EstimateOptions {
@@ -98,6 +130,7 @@ impl Default for EstimateOptions {
             prior: None,
             restart_every: 0,
             log_scale: false,
+            method: Method::Lbfgs,
         }
     }
 }
@@ -929,6 +962,13 @@ pub fn estimate(
         return Err(Tg1dError::input(
             "log_scale",
             "the logarithmic scaling is an option of network estimation -- make the problem a \
+             one-vessel network (Rust: Network::single; Python: a tg1d.Network of that one vessel) to use it",
+        ));
+    }
+    if opts.method != Method::Lbfgs {
+        return Err(Tg1dError::input(
+            "method",
+            "gauss_newton is a method of network estimation -- make the problem a \
              one-vessel network (Rust: Network::single; Python: a tg1d.Network of that one vessel) to use it",
         ));
     }
