@@ -66,6 +66,7 @@ BOUNDS = (0.4, 2.5)            # bounds = truth x these
 MAX_OUTER = 15
 SHORT_ITER = 20    # inner iterations per pass while the estimate still moves by > 1e-3 in a pass
 MAX_ITER = 300     # then: the inner search runs to its own convergence
+GN_ITER = 1        # Gauss-Newton iterations per pass (--parts gn)
 
 
 def log(*a):
@@ -233,11 +234,21 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", t
         if time.perf_counter() > deadline:
             raise StopIteration
 
-    for k in range(MAX_OUTER):
+    for k in range(MAX_OUTER if inner != "gn" else 4 * MAX_OUTER):
         iters = SHORT_ITER if move > 1e-3 else MAX_ITER
         p = one_cycle(base, theta, names, state)
         t0 = time.perf_counter()
-        if inner == "tg1d":
+        if inner == "gn":
+            # damped Gauss-Newton (docs/model.md section 6): GN_ITER iterations per pass (it keeps
+            # no memory, so a pass loses nothing), in log-scaled parameters
+            iters = GN_ITER
+            res = tg1d.estimate(p, obs, params={n: (a, b) for n, a, b in zip(names, lo, hi)},
+                                max_iter=iters, method="gauss_newton", log_scale=True,
+                                progress=True, callback=stop)
+            new = np.array([float(res.params[n]) for n in names])
+            rec = {"nit": int(res.nit), "nfev": int(res.nfev), "njev": int(res.njev),
+                   "termination": res.termination, "J": float(res.fun), "J_rel": float(res.J_rel)}
+        elif inner == "tg1d":
             res = tg1d.estimate(p, obs, params={n: (a, b) for n, a, b in zip(names, lo, hi)},
                                 max_iter=iters, progress=True, callback=stop)
             new = np.array([float(res.params[n]) for n in names])
@@ -347,6 +358,11 @@ def main() -> int:
         rec = errors(fit(base, names, obs0, theta0, lo, hi, "tg1d", label="free tg1d", truth=true,
                          budget=a.budget))
         doc["free"] = rec
+        save()
+    if "gn" in parts:
+        rec = errors(fit(base, names, obs0, theta0, lo, hi, "gn", label="gn", truth=true,
+                         budget=a.budget))
+        doc["gn"] = rec
         save()
     if "ident" in parts:
         # every datum the fits use, the cuff's two values included (one row each, docs/

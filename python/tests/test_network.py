@@ -415,8 +415,8 @@ def test_log_scale_recovers_the_twin_and_a_single_vessel_refuses_it():
 def test_gauss_newton_recovers_the_twin_in_fewer_iterations_and_bad_methods_are_named():
     """``method="gauss_newton"``: the noise-free twin of a resistance and a reflection coefficient
     (scaled in its logarithm and linearly) comes back to
-    1e-8 in fewer iterations than L-BFGS needs to 1e-4, with one tangent run per component and
-    iteration (``njev``); an unknown method and the periodic restart with it are refused by
+    1e-8 in fewer iterations than L-BFGS, with one tangent run per component and one adjoint
+    gradient per iteration (``njev``); an unknown method and the periodic restart with it are refused by
     name."""
     problem = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
     truth = problem.with_params(**{"c1.r1": 1800.0, "c2.rt": 0.45})
@@ -433,7 +433,7 @@ def test_gauss_newton_recovers_the_twin_in_fewer_iterations_and_bad_methods_are_
     assert float(gn.params["c1.r1"]) == pytest.approx(1800.0, rel=1e-8)
     assert float(gn.params["c2.rt"]) == pytest.approx(0.45, rel=1e-8)
     assert gn["nit"] < lb["nit"]
-    assert gn["njev"] == 2 * (gn["nit"] + 1)
+    assert gn["njev"] == 3 * gn["nit"]   # two tangent runs and one adjoint gradient per iteration
     with pytest.raises(tg1d.InputError, match='method.*"newton".*"lbfgs" or "gauss_newton"'):
         tg1d.estimate(problem, obs, params=params, method="newton")
     with pytest.raises(tg1d.InputError, match="restart_every.*L-BFGS"):

@@ -352,7 +352,8 @@ def estimate(
         many gradients as there are components, and on least-squares fits with small residuals
         and a wide spread of curvatures (noise-free twins) it needs far fewer iterations. It
         uses ``max_iter``, ``gtol``, ``ftol``, ``maxls`` (trials per iteration) and
-        ``log_scale``; ``njev`` counts its tangent runs; ``restart_every`` is refused
+        ``log_scale``; ``njev`` counts its tangent runs and its adjoint gradients (one per
+        accepted point); ``restart_every`` is refused
     progress : bool, default False
         print one line per iteration on ``sys.stderr`` (iteration, objective, projected-gradient
         norm, forward runs so far), and one when the global scan ends (its points, how many

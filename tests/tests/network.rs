@@ -369,6 +369,70 @@ fn tube(n: usize, cut: bool) -> NetProblem {
     NetProblem::new(net, dt, n_steps, None).unwrap()
 }
 
+/// Tangents along several directions in one run (`tangent_network_many`: one forward step and
+/// one kernel Jacobian per node and step for all of them) are the runs along each direction
+/// alone, bit for bit: every topology, both junction pressures, waveform pressure rows and
+/// clinical rows (a cuff and a mean flow).
+#[test]
+fn tangents_along_several_directions_at_once_are_the_runs_along_each_bitwise() {
+    use tg1d_core::adjoint::{tangent_network_many, TangentRun};
+    use tg1d_core::clinical::{Clinical, CuffPressure, MeanFlow, DEFAULT_SHARPNESS};
+    let bits = |t: &TangentRun| -> Vec<u64> {
+        let mut v = vec![t.dj.to_bits(), t.misfit.j.to_bits()];
+        for x in [
+            &t.d_area,
+            &t.d_flux,
+            &t.d_pressure,
+            &t.d_clinical,
+            &t.pressure,
+            &t.clinical_values,
+        ] {
+            v.extend(x.iter().map(|y| y.to_bits()));
+        }
+        v
+    };
+    for topo in TOPOS {
+        for pr in PRESSURES {
+            let p = network(topo, pr, 0.57, 300, false);
+            let t_end = p.dt() * p.n_steps() as f64;
+            let mut obs = net_obs(&p);
+            let (v1, o1) = obs[1].clone();
+            let o1 = o1
+                .with_clinical(vec![
+                    Clinical::Cuff(CuffPressure {
+                        z: 0.3,
+                        window: (0.0, t_end),
+                        systolic: PEXT + 3.0e3,
+                        diastolic: PEXT - 1.0e3,
+                        weight_systolic: 1e-3,
+                        weight_diastolic: 1e-3,
+                        sharpness: DEFAULT_SHARPNESS,
+                    }),
+                    Clinical::MeanFlow(MeanFlow {
+                        z: 0.2,
+                        window: (0.0, t_end),
+                        value: 0.5,
+                        weight: 2.0,
+                    }),
+                ])
+                .unwrap();
+            obs[1] = (v1, o1);
+            let o = refs(&obs);
+            let ds: Vec<Vec<InputVector>> = (1..=3).map(|seed| direction(&p, seed)).collect();
+            let many = tangent_network_many(&p, &o, &ds).unwrap();
+            assert_eq!(many.len(), 3);
+            for (d, t) in ds.iter().zip(&many) {
+                let one = tangent_network(&p, &o, d).unwrap();
+                assert!(!one.d_clinical.is_empty() && !one.d_pressure.is_empty());
+                assert!(bits(&one) == bits(t), "{topo:?} {pr:?}");
+            }
+        }
+    }
+    let p = network(Topo::Bif, JunctionPressure::Total, 0.5, 50, false);
+    let e = tangent_network_many(&p, &refs(&net_obs(&p)), &[]).unwrap_err();
+    assert!(e.to_string().contains("at least one direction"), "{e}");
+}
+
 #[test]
 fn a_tube_cut_by_a_junction_converges_to_the_uncut_tube() {
     let mut diffs = Vec::new();
@@ -1108,7 +1172,8 @@ fn gauss_newton_has_the_adjoint_gradient_and_recovers_the_twin_in_few_iterations
         res.nit,
         lb.nit
     );
-    assert_eq!(res.njev, 3 * (res.nit + 1));
+    // a Jacobian (three tangent runs) per iteration, and the accepted point's adjoint gradient
+    assert_eq!(res.njev, 4 * res.nit);
     assert_eq!(res.history.len(), res.nit as usize + 1);
     // (3) what it refuses
     let e = estimate_network(

@@ -153,6 +153,18 @@ fn dot_product_tangent_against_adjoint_with_viscous_walls() {
             }
         }
     }
+    // several directions in one tangent run: each bitwise its own run (the viscous step's
+    // matrix is shared by the directions)
+    let p = bifurcation(Some(3.0), true, 300);
+    let obs = net_obs(&p);
+    let o = refs(&obs);
+    let ds: Vec<Vec<InputVector>> = (4..=5).map(|seed| direction(&p, seed)).collect();
+    let many = tg1d_core::adjoint::tangent_network_many(&p, &o, &ds).unwrap();
+    for (d, t) in ds.iter().zip(&many) {
+        let one = tangent_network(&p, &o, d).unwrap();
+        assert_eq!(one.dj.to_bits(), t.dj.to_bits());
+        assert!(one.d_flux == t.d_flux && one.d_area == t.d_area && one.d_pressure == t.d_pressure);
+    }
     // flux data only (no pressure source needs the final state: the viscous reverse does)
     let p = bifurcation(Some(3.0), false, 300);
     let t_end = p.dt() * p.n_steps() as f64;

@@ -3,7 +3,7 @@
 //! the tangent-linear model), its eigenvalues, standard errors and correlations under a noise
 //! model, and sensitivity maps `dJ/dA0(z)`, `dJ/dbeta0(z)` from one adjoint sweep.
 
-use crate::adjoint::{gradient, tangent, tangent_network, TangentRun};
+use crate::adjoint::{gradient, tangent_many, tangent_network_many, TangentRun};
 use crate::clinical::Quantity;
 use crate::error::{Result, Tg1dError};
 use crate::model::Problem;
@@ -85,13 +85,17 @@ pub fn identifiability(
     check_size(p)?;
     let (mut wv, mut sv) = rows_of(&[obs], noise);
     let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
-    for j in 0..p {
-        let d = set.pushforward(problem, j)?;
-        let t = tangent(problem, obs, &d)?;
-        if j == 0 {
-            clinical_rows(&t, noise, &mut wv, &mut sv);
+    for chunk in (0..p).collect::<Vec<_>>().chunks(TANGENT_CHUNK) {
+        let ds = chunk
+            .iter()
+            .map(|&j| set.pushforward(problem, j))
+            .collect::<Result<Vec<_>>>()?;
+        for t in tangent_many(problem, obs, &ds)? {
+            if cols.is_empty() {
+                clinical_rows(&t, noise, &mut wv, &mut sv);
+            }
+            cols.push(column(&t));
         }
-        cols.push(column(&t));
     }
     analyze(
         &cols,
@@ -120,10 +124,8 @@ pub fn identifiability_network(
     let n_waveform = wv.len();
     let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
     let mut clinical = Vec::new();
-    for j in 0..p {
-        let d = set.pushforward(problem, j)?;
-        let t = tangent_network(problem, obs, &d)?;
-        if j == 0 {
+    for t in net_tangents(problem, obs, &set)? {
+        if cols.is_empty() {
             clinical_rows(&t, noise, &mut wv, &mut sv);
             clinical = t.clinical.clone();
         }
@@ -167,6 +169,31 @@ pub struct SiteSensitivity {
     pub quantity: String,
     /// one value per parameter component
     pub values: Vec<f64>,
+}
+
+/// Directions per tangent run of the analysis. Each adds its state, its tangent and its kernel
+/// values' tangents to the step's working set (ADAN56 at 0.5 cm: about 0.2 MB), so a run of
+/// many directions leaves the caches: measured on the ADAN56 twin's 41 components
+/// (docs/twin-adan56.md), 4.4, 3.9, 4.3 and 6.6 forward runs per component in runs of 4, 8, 16
+/// and 41 directions, against 7.7 one by one.
+const TANGENT_CHUNK: usize = 8;
+
+/// The tangent runs along every component of `set` at the values in `problem`, in order (runs
+/// of [`TANGENT_CHUNK`] directions, each bitwise the run along one).
+pub(crate) fn net_tangents(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    set: &NetParamSet,
+) -> Result<Vec<TangentRun>> {
+    let mut out = Vec::with_capacity(set.len());
+    for chunk in (0..set.len()).collect::<Vec<_>>().chunks(TANGENT_CHUNK) {
+        let ds = chunk
+            .iter()
+            .map(|&j| set.pushforward(problem, j))
+            .collect::<Result<Vec<_>>>()?;
+        out.extend(tangent_network_many(problem, obs, &ds)?);
+    }
+    Ok(out)
 }
 
 /// The largest number of parameter components of the dense analysis.

@@ -17,7 +17,7 @@ pub use driver::{
     gradient, gradient_network, gradient_network_beta1, misfit, misfit_network,
     release_snapshot_buffer, resolve_observations, GradientRun, RunStats,
 };
-pub use tangent::{tangent, tangent_network, TangentRun};
+pub use tangent::{tangent, tangent_many, tangent_network, tangent_network_many, TangentRun};
 
 use serde::{Deserialize, Serialize};
 

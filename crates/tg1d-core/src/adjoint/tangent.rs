@@ -206,50 +206,98 @@ struct VesselDir<'a> {
     ddb0: Vec<f64>,
 }
 
-/// Tangent of one vessel's kernel pass into `dws` (`ws` gets the kernel itself).
+/// Tangent of one vessel's kernel pass along every direction: `ws` gets the kernel itself,
+/// `dws[k]` its tangent along direction k (state tangent `du[k]`, inputs `vd[k]`). The node's
+/// Jacobian is computed once for all the directions.
 #[allow(clippy::too_many_arguments)]
 fn tangent_kernels(
     s: &Setup,
     ws: &mut Workspace,
-    dws: &mut Workspace,
+    dws: &mut [&mut Workspace],
     n: usize,
     a: &[f64],
     q: &[f64],
-    da: &[f64],
-    dq: &[f64],
-    vd: &VesselDir,
+    du: &[(&[f64], &[f64])],
+    vd: &[&VesselDir],
 ) -> Result<()> {
-    let d = vd.d;
     kernel_pass(s, ws, n, a, q)?;
     for i in 0..s.n {
         let (_, jac) = kernel_jac(&s.node_input(i, a[i], q[i]), &s.sc);
-        let dx = [
-            da[i], dq[i], d.a0[i], d.beta0[i], vd.dda0[i], vd.ddb0[i], d.alpha, d.beta1, d.kr,
-        ];
-        let t = |r: usize| -> f64 { (0..NIN).map(|j| jac[r][j] * dx[j]).sum() };
-        dws.f2[i] = t(0);
-        dws.b2[i] = t(1);
-        dws.h21[i] = t(2);
-        dws.h22[i] = t(3);
-        dws.bu21[i] = t(4);
-        dws.bu22[i] = t(5);
+        for (k, dw) in dws.iter_mut().enumerate() {
+            let (d, (da, dq)) = (vd[k].d, du[k]);
+            let dx = [
+                da[i],
+                dq[i],
+                d.a0[i],
+                d.beta0[i],
+                vd[k].dda0[i],
+                vd[k].ddb0[i],
+                d.alpha,
+                d.beta1,
+                d.kr,
+            ];
+            let t = |r: usize| -> f64 { (0..NIN).map(|j| jac[r][j] * dx[j]).sum() };
+            dw.f2[i] = t(0);
+            dw.b2[i] = t(1);
+            dw.h21[i] = t(2);
+            dw.h22[i] = t(3);
+            dw.bu21[i] = t(4);
+            dw.bu22[i] = t(5);
+        }
     }
     Ok(())
 }
 
-/// Tangent of one vessel's interior from its end values `(xl, xr)` and their tangents.
+/// One vessel's interior at step n from its end values `(xl, xr)`: the forward step into
+/// `(an, qn)` (the kernel values in `ws` are kept for the tangents), and the viscous step's
+/// matrix in `lin` for a visco-elastic wall.
+#[allow(clippy::too_many_arguments)]
+fn forward_interior(
+    s: &Setup,
+    ws: &mut Workspace,
+    a: &[f64],
+    q: &[f64],
+    ends: [[f64; 2]; 2],
+    an: &mut [f64],
+    qn: &mut [f64],
+    lin: &mut ViscoLin,
+) {
+    let nn = s.n;
+    let [[xl0, xl1], [xr0, xr1]] = ends;
+    assemble_rhs(s, ws, a, q);
+    let (h0, hl) = (s.h[0] / 6.0, s.h[nn - 2] / 6.0);
+    ws.ra[1] -= h0 * xl0;
+    ws.rq[1] -= h0 * xl1;
+    ws.ra[nn - 2] -= hl * xr0;
+    ws.rq[nn - 2] -= hl * xr1;
+    s.mass.solve2(&mut ws.ra[1..nn - 1], &mut ws.rq[1..nn - 1]);
+    an[1..nn - 1].copy_from_slice(&ws.ra[1..nn - 1]);
+    qn[1..nn - 1].copy_from_slice(&ws.rq[1..nn - 1]);
+    an[0] = xl0;
+    qn[0] = xl1;
+    an[nn - 1] = xr0;
+    qn[nn - 1] = xr1;
+    if let Some(v) = &s.visco {
+        // the Kelvin–Voigt correction (docs/model.md §14); its matrix for the tangents
+        visco::correct(v, an, qn, &mut ws.ra, &mut ws.rq);
+        lin.at(v, an, qn);
+    }
+}
+
+/// Tangent of one vessel's interior along one direction, after [`forward_interior`] (`ws`
+/// holds the kernel values at `U^n`, `(an, qn)` the new state, `lin` its viscous matrix): from
+/// the end values' tangents `(dxl, dxr)` into `(dan, dqn)`.
 #[allow(clippy::too_many_arguments)]
 fn tangent_interior(
     s: &Setup,
-    ws: &mut Workspace,
+    ws: &Workspace,
     dws: &mut Workspace,
-    a: &[f64],
     q: &[f64],
     da: &[f64],
     dq: &[f64],
-    ends: [[f64; 4]; 2],
-    an: &mut [f64],
-    qn: &mut [f64],
+    dends: [[f64; 2]; 2],
+    an: &[f64],
+    qn: &[f64],
     dan: &mut [f64],
     dqn: &mut [f64],
     d: &InputVector,
@@ -257,8 +305,7 @@ fn tangent_interior(
 ) {
     let nn = s.n;
     let dt = s.dt;
-    let [[xl0, xl1, dxl0, dxl1], [xr0, xr1, dxr0, dxr1]] = ends;
-    assemble_rhs(s, ws, a, q);
+    let [[dxl0, dxl1], [dxr0, dxr1]] = dends;
     // tangent of the assembly (product rule on forward::assemble_rhs)
     let hdt2 = 0.5 * dt * dt;
     let qdt2 = 0.25 * dt * dt;
@@ -301,43 +348,31 @@ fn tangent_interior(
         dws.rq[ib] += hdt * dws.f2[ia] - dw2 + dx2 + h6 * dza2 + h3 * dzb2;
     }
     let (h0, hl) = (s.h[0] / 6.0, s.h[nn - 2] / 6.0);
-    ws.ra[1] -= h0 * xl0;
-    ws.rq[1] -= h0 * xl1;
-    ws.ra[nn - 2] -= hl * xr0;
-    ws.rq[nn - 2] -= hl * xr1;
     dws.ra[1] -= h0 * dxl0;
     dws.rq[1] -= h0 * dxl1;
     dws.ra[nn - 2] -= hl * dxr0;
     dws.rq[nn - 2] -= hl * dxr1;
-    s.mass.solve2(&mut ws.ra[1..nn - 1], &mut ws.rq[1..nn - 1]);
     s.mass
         .solve2(&mut dws.ra[1..nn - 1], &mut dws.rq[1..nn - 1]);
-    an[1..nn - 1].copy_from_slice(&ws.ra[1..nn - 1]);
-    qn[1..nn - 1].copy_from_slice(&ws.rq[1..nn - 1]);
     dan[1..nn - 1].copy_from_slice(&dws.ra[1..nn - 1]);
     dqn[1..nn - 1].copy_from_slice(&dws.rq[1..nn - 1]);
-    an[0] = xl0;
-    qn[0] = xl1;
-    an[nn - 1] = xr0;
-    qn[nn - 1] = xr1;
     dan[0] = dxl0;
     dqn[0] = dxl1;
     dan[nn - 1] = dxr0;
     dqn[nn - 1] = dxr1;
     if let Some(v) = &s.visco {
-        // the Kelvin–Voigt correction and its tangent (docs/model.md §14)
-        visco::correct(v, an, qn, &mut ws.ra, &mut ws.rq);
-        lin.at(v, an, qn);
         visco::correct_tangent(v, lin, an, qn, dan, dqn, &d.wall_viscosity, &d.a0);
     }
 }
 
 /// Scratch of the tangent steps (allocated once per run): the stepper's, every vessel's end
-/// values and their tangents, and the junctions' tangent data.
+/// values and, per direction, their tangents, and the junctions' tangent data.
 struct TangentScratch {
     nw: NetWorkspace,
-    /// per vessel end: (A, Q, dA, dQ) at t^{n+1}
-    ends: Vec<[[f64; 4]; 2]>,
+    /// per vessel end: (A, Q) at t^{n+1}
+    ends: Vec<[[f64; 2]; 2]>,
+    /// per direction, per vessel end: (dA, dQ) at t^{n+1}
+    dends: Vec<Vec<[[f64; 2]; 2]>>,
     rc: Vec<f64>,
     dp: Vec<f64>,
     dxa: Vec<f64>,
@@ -347,11 +382,13 @@ struct TangentScratch {
 }
 
 impl TangentScratch {
-    fn new(ns: &NetSetup) -> TangentScratch {
+    fn new(ns: &NetSetup, n_dirs: usize) -> TangentScratch {
         let k = ns.max_junction_ends();
+        let nv = ns.vessels.len();
         TangentScratch {
             nw: NetWorkspace::new(ns),
-            ends: vec![[[0.0; 4]; 2]; ns.vessels.len()],
+            ends: vec![[[0.0; 2]; 2]; nv],
+            dends: vec![vec![[[0.0; 2]; 2]; nv]; n_dirs],
             rc: vec![0.0; k],
             dp: vec![0.0; k],
             dxa: vec![0.0; k],
@@ -361,93 +398,109 @@ impl TangentScratch {
     }
 }
 
-/// Tangent of step n of a network: `u = U^n`, `du = dU^n` -> `un`, `dun`.
+/// Tangent of step n of a network along every direction: `u = U^n` -> `un` (once), and
+/// `du[k] = dU^n` -> `dun[k]` for direction k. Each direction's operations are those of a run
+/// along it alone (the same bits); what does not depend on the direction (the forward step, the
+/// nodes' kernel Jacobians) is computed once.
 #[allow(clippy::too_many_arguments)]
 fn tangent_net_step(
     ns: &NetSetup,
     ws: &mut [Workspace],
-    dws: &mut [Workspace],
+    dws: &mut [Vec<Workspace>],
     sc: &mut TangentScratch,
-    dirs: &[VesselDir],
+    dirs: &[Vec<VesselDir>],
     n: usize,
     u: &[f64],
-    du: &[f64],
+    du: &[AVec],
     un: &mut [f64],
-    dun: &mut [f64],
+    dun: &mut [AVec],
 ) -> Result<()> {
     let nv = ns.vessels.len();
+    let nd = dirs.len();
     for v in 0..nv {
         let s = &ns.vessels[v];
         let (a, q) = ns.parts(v, u);
-        let (da, dq) = ns.parts(v, du);
-        let vd = &dirs[v];
-        tangent_kernels(s, &mut ws[v], &mut dws[v], n, a, q, da, dq, vd)
+        let dparts: Vec<(&[f64], &[f64])> = du.iter().map(|d| ns.parts(v, d)).collect();
+        let vds: Vec<&VesselDir> = dirs.iter().map(|d| &d[v]).collect();
+        let mut dw: Vec<&mut Workspace> = dws.iter_mut().map(|d| &mut d[v]).collect();
+        tangent_kernels(s, &mut ws[v], &mut dw, n, a, q, &dparts, &vds)
             .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
         for side in [Side::Inlet, Side::Outlet] {
             if s.bc(side).kind != BcKind::Junction {
-                let (x, dx) = tangent_boundary(s, side, n, a, q, da, dq, vd.d, &vd.dda0, &vd.ddb0)
-                    .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
-                sc.ends[v][side_ix(side)] = [x[0], x[1], dx[0], dx[1]];
+                for k in 0..nd {
+                    let (da, dq) = dparts[k];
+                    let vd = vds[k];
+                    let (x, dx) =
+                        tangent_boundary(s, side, n, a, q, da, dq, vd.d, &vd.dda0, &vd.ddb0)
+                            .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
+                    sc.ends[v][side_ix(side)] = [x[0], x[1]];
+                    sc.dends[k][v][side_ix(side)] = [dx[0], dx[1]];
+                }
             }
         }
     }
     for (j, js) in ns.junctions.iter().enumerate() {
         solve_junction(ns, &mut sc.nw, j, n, u)?;
-        let k = js.ends.len();
-        for (m, &(v, side)) in js.ends.iter().enumerate() {
-            let s = &ns.vessels[v];
-            let (a, q) = ns.parts(v, u);
-            let (da, dq) = ns.parts(v, du);
-            let vd = &dirs[v];
-            let b = s.side_nodes(side).0;
-            let x = sc.nw.ub[v][side_ix(side)];
-            let ct = compat_tangent(s, side, a, q, da, dq, vd.d, &vd.dda0, &vd.ddb0);
-            // -mu dA + dQ = dt1 - dl_out . x
-            sc.rc[m] = ct.dt1 - ct.dl_out.dot(&Vector2::new(x[0], x[1]));
-            // (solve_junction left each end's equation data in jeq, the root in ja, jq)
-            let eq = &sc.nw.jeq[m];
-            let p = junction::end_pi(eq, x[0], x[1], ns.rho, js.total);
-            let g = junction::pi_param_grad(eq, x[0], p.pw);
-            sc.dp[m] = g[0] * vd.d.a0[b] + g[1] * vd.d.beta0[b] + g[2] * vd.d.beta1;
-        }
-        let nw = &sc.nw;
-        junction::tangent(
-            &nw.jeq[..k],
-            ns.rho,
-            js.total,
-            &nw.ja[..k],
-            &nw.jq[..k],
-            &sc.rc[..k],
-            &sc.dp[..k],
-            &mut sc.dxa[..k],
-            &mut sc.dxq[..k],
-        );
-        for (m, &(v, side)) in js.ends.iter().enumerate() {
-            sc.ends[v][side_ix(side)] = [nw.ja[m], nw.jq[m], sc.dxa[m], sc.dxq[m]];
+        let kk = js.ends.len();
+        for k in 0..nd {
+            for (m, &(v, side)) in js.ends.iter().enumerate() {
+                let s = &ns.vessels[v];
+                let (a, q) = ns.parts(v, u);
+                let (da, dq) = ns.parts(v, &du[k]);
+                let vd = &dirs[k][v];
+                let b = s.side_nodes(side).0;
+                let x = sc.nw.ub[v][side_ix(side)];
+                let ct = compat_tangent(s, side, a, q, da, dq, vd.d, &vd.dda0, &vd.ddb0);
+                // -mu dA + dQ = dt1 - dl_out . x
+                sc.rc[m] = ct.dt1 - ct.dl_out.dot(&Vector2::new(x[0], x[1]));
+                // (solve_junction left each end's equation data in jeq, the root in ja, jq)
+                let eq = &sc.nw.jeq[m];
+                let p = junction::end_pi(eq, x[0], x[1], ns.rho, js.total);
+                let g = junction::pi_param_grad(eq, x[0], p.pw);
+                sc.dp[m] = g[0] * vd.d.a0[b] + g[1] * vd.d.beta0[b] + g[2] * vd.d.beta1;
+            }
+            let nw = &sc.nw;
+            junction::tangent(
+                &nw.jeq[..kk],
+                ns.rho,
+                js.total,
+                &nw.ja[..kk],
+                &nw.jq[..kk],
+                &sc.rc[..kk],
+                &sc.dp[..kk],
+                &mut sc.dxa[..kk],
+                &mut sc.dxq[..kk],
+            );
+            for (m, &(v, side)) in js.ends.iter().enumerate() {
+                sc.ends[v][side_ix(side)] = [nw.ja[m], nw.jq[m]];
+                sc.dends[k][v][side_ix(side)] = [sc.dxa[m], sc.dxq[m]];
+            }
         }
     }
     for v in 0..nv {
         let s = &ns.vessels[v];
         let (a, q) = ns.parts(v, u);
-        let (da, dq) = ns.parts(v, du);
         let (an, qn) = ns.parts_mut(v, un);
-        let (dan, dqn) = ns.parts_mut(v, dun);
-        tangent_interior(
-            s,
-            &mut ws[v],
-            &mut dws[v],
-            a,
-            q,
-            da,
-            dq,
-            sc.ends[v],
-            an,
-            qn,
-            dan,
-            dqn,
-            dirs[v].d,
-            &mut sc.lin,
-        );
+        forward_interior(s, &mut ws[v], a, q, sc.ends[v], an, qn, &mut sc.lin);
+        for k in 0..nd {
+            let (da, dq) = ns.parts(v, &du[k]);
+            let (dan, dqn) = ns.parts_mut(v, &mut dun[k]);
+            tangent_interior(
+                s,
+                &ws[v],
+                &mut dws[k][v],
+                q,
+                da,
+                dq,
+                sc.dends[k][v],
+                an,
+                qn,
+                dan,
+                dqn,
+                dirs[k][v].d,
+                &mut sc.lin,
+            );
+        }
     }
     Ok(())
 }
@@ -488,9 +541,22 @@ pub fn tangent(
     obs: &Observations,
     d: &InputVector,
 ) -> Result<TangentRun> {
+    let mut runs = tangent_many(problem, obs, std::slice::from_ref(d))?;
+    Ok(runs.remove(0))
+}
+
+/// [`tangent`] along several directions at once: one forward run and one tangent per
+/// direction, each bitwise the run along it alone (the direction-free work, the forward step
+/// and the nodes' kernel Jacobians, done once per step). At least one direction.
+pub fn tangent_many(
+    problem: &crate::model::Problem,
+    obs: &Observations,
+    ds: &[InputVector],
+) -> Result<Vec<TangentRun>> {
     let ns = NetSetup::from_problem(problem)?;
     let meshes = [&problem.vessel.mesh];
-    run_tangent(&ns, &meshes, &[(0, obs)], std::slice::from_ref(d))
+    let dirs: Vec<&[InputVector]> = ds.iter().map(std::slice::from_ref).collect();
+    run_tangent(&ns, &meshes, &[(0, obs)], &dirs)
 }
 
 /// The tangent-linear model of a network problem along `d` (one direction per vessel, shaped
@@ -501,41 +567,74 @@ pub fn tangent_network(
     obs: &[(usize, &Observations)],
     d: &[InputVector],
 ) -> Result<TangentRun> {
+    let mut runs = tangent_network_many(problem, obs, &[d.to_vec()])?;
+    Ok(runs.remove(0))
+}
+
+/// [`tangent_network`] along several directions at once (see [`tangent_many`]).
+pub fn tangent_network_many(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    ds: &[Vec<InputVector>],
+) -> Result<Vec<TangentRun>> {
     let ns = NetSetup::new(problem)?;
     let net = &problem.network;
     let meshes: Vec<&crate::mesh::Mesh> = (0..net.len()).map(|v| &net.vessel(v).mesh).collect();
-    run_tangent(&ns, &meshes, obs, d)
+    let dirs: Vec<&[InputVector]> = ds.iter().map(|d| d.as_slice()).collect();
+    run_tangent(&ns, &meshes, obs, &dirs)
 }
 
 fn run_tangent(
     ns: &NetSetup,
     meshes: &[&crate::mesh::Mesh],
     obs: &[(usize, &Observations)],
-    d: &[InputVector],
-) -> Result<TangentRun> {
+    ds: &[&[InputVector]],
+) -> Result<Vec<TangentRun>> {
     let nv = ns.n_vessels();
-    if d.len() != nv {
+    let nd = ds.len();
+    if nd == 0 {
         return Err(Tg1dError::input(
-            "direction",
-            format!(
-                "has {} vessel directions; the network has {nv} vessels",
-                d.len()
-            ),
+            "directions",
+            "none given -- give at least one direction",
         ));
     }
-    for v in 0..nv {
-        let what = if nv == 1 {
-            String::new()
-        } else {
-            format!("vessel '{}' ", ns.names[v])
-        };
-        check_direction(ns.vessel(v), &d[v], &what)?;
+    for (k, d) in ds.iter().enumerate() {
+        if d.len() != nv {
+            return Err(Tg1dError::input(
+                "direction",
+                format!(
+                    "{}has {} vessel directions; the network has {nv} vessels",
+                    if nd > 1 {
+                        format!("{k} ")
+                    } else {
+                        String::new()
+                    },
+                    d.len()
+                ),
+            ));
+        }
+        for v in 0..nv {
+            let mut what = if nv == 1 {
+                String::new()
+            } else {
+                format!("vessel '{}' ", ns.names[v])
+            };
+            if nd > 1 {
+                what = format!("{k}: {what}");
+            }
+            check_direction(ns.vessel(v), &d[v], &what)?;
+        }
     }
-    let dirs: Vec<VesselDir> = (0..nv)
-        .map(|v| VesselDir {
-            d: &d[v],
-            dda0: meshes[v].derivative(&d[v].a0),
-            ddb0: meshes[v].derivative(&d[v].beta0),
+    let dirs: Vec<Vec<VesselDir>> = ds
+        .iter()
+        .map(|d| {
+            (0..nv)
+                .map(|v| VesselDir {
+                    d: &d[v],
+                    dda0: meshes[v].derivative(&d[v].a0),
+                    ddb0: meshes[v].derivative(&d[v].beta0),
+                })
+                .collect()
         })
         .collect();
     let mut ops = Vec::with_capacity(obs.len());
@@ -553,61 +652,76 @@ fn run_tangent(
         .map(|&(v, o)| (v, o.clinical.as_slice()))
         .collect();
     let mut clin = crate::clinical::ClinicalOp::new(ns, &sets)?;
-    let mut dclin = clin.as_ref().map_or(Vec::new(), |c| c.tangent_buffer());
+    let mut dclin: Vec<Vec<f64>> = (0..nd)
+        .map(|_| clin.as_ref().map_or(Vec::new(), |c| c.tangent_buffer()))
+        .collect();
     let mut u = ns.initial();
-    let mut du = AVec::zeros(ns.state_len());
-    for v in 0..nv {
-        let (a, q) = ns.parts_mut(v, &mut du);
-        a.copy_from_slice(&d[v].initial_area);
-        q.copy_from_slice(&d[v].initial_flux);
+    let mut du: Vec<AVec> = (0..nd).map(|_| AVec::zeros(ns.state_len())).collect();
+    for (k, d) in ds.iter().enumerate() {
+        for v in 0..nv {
+            let (a, q) = ns.parts_mut(v, &mut du[k]);
+            a.copy_from_slice(&d[v].initial_area);
+            q.copy_from_slice(&d[v].initial_flux);
+        }
     }
     ns.check_state(0, &u)?;
     let mut un = AVec::zeros(ns.state_len());
-    let mut dun = AVec::zeros(ns.state_len());
+    let mut dun: Vec<AVec> = (0..nd).map(|_| AVec::zeros(ns.state_len())).collect();
     let mut ws: Vec<Workspace> = ns.vessels.iter().map(|s| Workspace::new(s.n)).collect();
-    let mut dws: Vec<Workspace> = ns.vessels.iter().map(|s| Workspace::new(s.n)).collect();
-    let mut sc = TangentScratch::new(ns);
-    let mut tans: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)> = ops
-        .iter()
-        .map(|(_, op, m)| {
-            (
-                vec![0.0; *m],
-                vec![0.0; *m],
-                vec![0.0; if op.has_pressure() { *m } else { 0 }],
-            )
+    let mut dws: Vec<Vec<Workspace>> = (0..nd)
+        .map(|_| ns.vessels.iter().map(|s| Workspace::new(s.n)).collect())
+        .collect();
+    let mut sc = TangentScratch::new(ns, nd);
+    type Tans = (Vec<f64>, Vec<f64>, Vec<f64>);
+    let mut tans: Vec<Vec<Tans>> = (0..nd)
+        .map(|_| {
+            ops.iter()
+                .map(|(_, op, m)| {
+                    (
+                        vec![0.0; *m],
+                        vec![0.0; *m],
+                        vec![0.0; if op.has_pressure() { *m } else { 0 }],
+                    )
+                })
+                .collect()
         })
         .collect();
     let observe = |k: usize,
                    u: &[f64],
-                   du: &[f64],
+                   du: &[AVec],
                    ops: &mut Vec<(usize, ObsOperator, usize)>,
-                   tans: &mut Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>| {
-        for ((v, op, _), (dma, dmq, dmp)) in ops.iter_mut().zip(tans.iter_mut()) {
+                   tans: &mut [Vec<Tans>]| {
+        for (i, (v, op, _)) in ops.iter_mut().enumerate() {
             let (a, q) = ns.parts(*v, u);
-            let (da, dq) = ns.parts(*v, du);
-            let dd = &d[*v];
-            let dpar = (dd.a0.as_slice(), dd.beta0.as_slice(), dd.beta1);
             op.accumulate(k, a, q);
-            op.accumulate_into(k, a, da, dq, dpar, dma, dmq, dmp);
+            for (dir, t) in tans.iter_mut().enumerate() {
+                let (da, dq) = ns.parts(*v, &du[dir]);
+                let dd = &ds[dir][*v];
+                let dpar = (dd.a0.as_slice(), dd.beta0.as_slice(), dd.beta1);
+                let (dma, dmq, dmp) = &mut t[i];
+                op.accumulate_into(k, a, da, dq, dpar, dma, dmq, dmp);
+            }
         }
     };
     let observe_clin = |k: usize,
                         u: &[f64],
-                        du: &[f64],
+                        du: &[AVec],
                         clin: &mut Option<crate::clinical::ClinicalOp>,
-                        dclin: &mut [f64]| {
+                        dclin: &mut [Vec<f64>]| {
         if let Some(c) = clin {
             c.accumulate(ns, k, u);
-            let dpar = |v: usize| {
-                let dd = &d[v];
-                (dd.a0.as_slice(), dd.beta0.as_slice(), dd.beta1)
-            };
-            c.accumulate_tangent(ns, k, u, du, dpar, dclin);
+            for (dir, dc) in dclin.iter_mut().enumerate() {
+                let dpar = |v: usize| {
+                    let dd = &ds[dir][v];
+                    (dd.a0.as_slice(), dd.beta0.as_slice(), dd.beta1)
+                };
+                c.accumulate_tangent(ns, k, u, &du[dir], dpar, dc);
+            }
         }
     };
     observe(0, &u, &du, &mut ops, &mut tans);
     observe_clin(0, &u, &du, &mut clin, &mut dclin);
-    let mut ticker = crate::interrupt::Ticker::new(ns.n_nodes());
+    let mut ticker = crate::interrupt::Ticker::new(ns.n_nodes() * nd);
     for k in 0..ns.n_steps {
         ticker.tick()?;
         tangent_net_step(
@@ -630,34 +744,38 @@ fn run_tangent(
         den += cd;
     }
     let misfit = misfit_from_sums(num, den)?;
-    let mut out = TangentRun {
-        misfit,
-        dj: 0.0,
-        d_area: Vec::new(),
-        d_flux: Vec::new(),
-        area: Vec::new(),
-        flux: Vec::new(),
-        d_pressure: Vec::new(),
-        pressure: Vec::new(),
-        clinical: Vec::new(),
-        clinical_values: Vec::new(),
-        d_clinical: Vec::new(),
-    };
-    for ((_, op, _), (dma, dmq, dmp)) in ops.iter().zip(tans) {
-        out.dj += op.tangent_cost(&dma, &dmq, &dmp);
-        let (ma, mq) = op.model_values();
-        out.area.extend_from_slice(ma);
-        out.flux.extend_from_slice(mq);
-        out.d_area.extend(dma);
-        out.d_flux.extend(dmq);
-        out.d_pressure.extend(dmp);
-        out.pressure.extend_from_slice(op.model_pressure());
+    let mut runs = Vec::with_capacity(nd);
+    for (dir, t) in tans.into_iter().enumerate() {
+        let mut out = TangentRun {
+            misfit,
+            dj: 0.0,
+            d_area: Vec::new(),
+            d_flux: Vec::new(),
+            area: Vec::new(),
+            flux: Vec::new(),
+            d_pressure: Vec::new(),
+            pressure: Vec::new(),
+            clinical: Vec::new(),
+            clinical_values: Vec::new(),
+            d_clinical: Vec::new(),
+        };
+        for ((_, op, _), (dma, dmq, dmp)) in ops.iter().zip(t) {
+            out.dj += op.tangent_cost(&dma, &dmq, &dmp);
+            let (ma, mq) = op.model_values();
+            out.area.extend_from_slice(ma);
+            out.flux.extend_from_slice(mq);
+            out.d_area.extend(dma);
+            out.d_flux.extend(dmq);
+            out.d_pressure.extend(dmp);
+            out.pressure.extend_from_slice(op.model_pressure());
+        }
+        if let Some(c) = &clin {
+            out.dj += c.tangent_cost(&dclin[dir]);
+            out.clinical = c.rows();
+            out.clinical_values = c.model_values().to_vec();
+            out.d_clinical = c.term_tangents(&dclin[dir]);
+        }
+        runs.push(out);
     }
-    if let Some(c) = &clin {
-        out.dj += c.tangent_cost(&dclin);
-        out.clinical = c.rows();
-        out.clinical_values = c.model_values().to_vec();
-        out.d_clinical = c.term_tangents(&dclin);
-    }
-    Ok(out)
+    Ok(runs)
 }

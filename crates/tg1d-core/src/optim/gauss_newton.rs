@@ -13,17 +13,19 @@
 //! up to 3 after a good step, doubled and doubled again after each rejection). A trial whose run
 //! fails (an unstable point: CFL, a negative area, a junction) is a rejection, not an error.
 //!
-//! Cost: one tangent run per component and iteration (each about a gradient's cost), plus one
-//! forward run per trial. Against L-BFGS it pays where the problem is a least-squares problem
+//! Cost: one tangent run along every component per iteration (one forward run, a tangent per
+//! component, [`crate::adjoint::tangent_network_many`]), one
+//! forward run per trial, and one adjoint sweep of the accepted trial's run (its gradient, for
+//! the stopping tests; the Jacobian there is made only when another iteration follows). Against L-BFGS it pays where the problem is a least-squares problem
 //! with small residuals and a wide spread of curvatures (the noise-free twins of many
 //! parameters), where its steps follow the determined directions at once.
 
 use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Scaling};
 use super::network::{layout, NetBounds, NetEstimateResult};
 use super::projected_lbfgs::Termination;
-use crate::adjoint::{misfit_network, tangent_network};
+use crate::adjoint::GradientRun;
 use crate::error::{Result, Tg1dError};
-use crate::identify::{column, data_of, rows_of};
+use crate::identify::{column, data_of, net_tangents, rows_of};
 use crate::network::NetProblem;
 use crate::observe::{Misfit, Observations};
 use crate::params::NetParamSet;
@@ -64,9 +66,7 @@ fn linearize(
     let mut cols = Vec::with_capacity(set.len());
     let mut r = Vec::new();
     let mut misfit = None;
-    for j in 0..set.len() {
-        let dir = set.pushforward(&p, j)?;
-        let t = tangent_network(&p, obs, &dir)?;
+    for (j, t) in net_tangents(&p, obs, set)?.into_iter().enumerate() {
         if j == 0 {
             for row in &t.clinical {
                 w.push(row.weight);
@@ -193,26 +193,34 @@ pub(crate) fn estimate_network_gn(
     };
     let (ylo, yhi) = (scaling.y(&lo), scaling.y(&hi));
     let theta_of = |y: &[f64]| clamped(&scaling.theta(y), &lo, &hi);
+    let p_count = set.len() as u64;
     let mut y = scaling.y(&x0);
     let mut theta = theta_of(&y);
-    let mut lin = linearize(base, obs, &set, &theta, &scaling.dtheta_dy(&y))?;
-    let mut njev = set.len() as u64;
+    // the linearization at the current point, made when an iteration needs it
+    let first = linearize(base, obs, &set, &theta, &scaling.dtheta_dy(&y))?;
+    let mut njev = p_count;
     let mut nfev = 0u64;
-    let j_start = lin.misfit.j;
+    let mut misfit = first.misfit;
+    let j_start = misfit.j;
     let j_scale = if j_start.is_finite() && j_start > 0.0 {
         j_start
     } else {
         1.0
     };
-    let mut history = vec![j_start];
-    let mut trace = Vec::new();
-    let (mut g, mut h) = normal_equations(&lin);
-    let mut mu = 1e-3 * (0..h.nrows()).map(|i| h[(i, i)]).fold(0.0, f64::max);
+    let (mut g, h0) = normal_equations(&first);
+    let mut lin = Some((first, h0));
+    let mut mu = {
+        let h = &lin.as_ref().unwrap().1;
+        1e-3 * (0..h.nrows()).map(|i| h[(i, i)]).fold(0.0, f64::max)
+    };
     if !(mu > 0.0) {
         mu = 1e-3;
     }
     let mut nu = 2.0;
     let mut nit = 0;
+    let mut history = vec![j_start];
+    let mut trace = Vec::new();
+    let beta1 = set.beta1_vessels(base.network.len());
     let termination = loop {
         let pg = projected_norm(&y, &g, &ylo, &yhi) / j_scale;
         if pg <= opts.gtol {
@@ -226,14 +234,22 @@ pub(crate) fn estimate_network_gn(
                 max_iter: opts.max_iter,
             };
         }
+        if lin.is_none() {
+            let l = linearize(base, obs, &set, &theta, &scaling.dtheta_dy(&y))?;
+            njev += p_count;
+            let (gl, hl) = normal_equations(&l);
+            g = gl;
+            lin = Some((l, hl));
+        }
+        let h = &lin.as_ref().unwrap().1;
         let f = free_set(&y, &g, &ylo, &yhi);
-        let j_now = lin.misfit.j;
+        let j_now = misfit.j;
         let mut accepted = None;
         let mut trials = 0u64;
         let mut last_error = None;
         while trials < opts.maxls.max(1) as u64 {
             trials += 1;
-            let Some(s) = damped_step(&h, &g, &f, mu) else {
+            let Some(s) = damped_step(h, &g, &f, mu) else {
                 mu *= nu;
                 nu *= 2.0;
                 continue;
@@ -242,19 +258,24 @@ pub(crate) fn estimate_network_gn(
                 .map(|i| (y[i] + s[i]).clamp(ylo[i], yhi[i]))
                 .collect();
             let st: Vec<f64> = (0..y.len()).map(|i| yt[i] - y[i]).collect();
-            let hs = &h * DVector::from_column_slice(&st);
+            let hs = h * DVector::from_column_slice(&st);
             let pred = -(dot(g.as_slice(), &st) + 0.5 * dot(&st, hs.as_slice()));
             let tt = theta_of(&yt);
             nfev += 1;
-            let jt = set
-                .apply(base, &tt)
-                .and_then(|p| misfit_network(&p, obs))
-                .map(|m| m.j);
-            match jt {
-                Ok(jt) if jt.is_finite() && pred > 0.0 && (j_now - jt) >= ACCEPT * pred => {
-                    mu = damping_after_success(mu, (j_now - jt) / pred);
+            // the trial's run, kept for its gradient if it is accepted
+            let run = set.apply(base, &tt).and_then(|p| {
+                let mut run = GradientRun::new_network(&p, obs, opts.memory_budget)?;
+                run.beta1_wanted(&beta1)?;
+                let m = run.forward()?;
+                Ok((p, run, m))
+            });
+            match run {
+                Ok((p, run, m))
+                    if m.j.is_finite() && pred > 0.0 && (j_now - m.j) >= ACCEPT * pred =>
+                {
+                    mu = damping_after_success(mu, (j_now - m.j) / pred);
                     nu = 2.0;
-                    accepted = Some((yt, tt, jt, st));
+                    accepted = Some((yt, tt, p, run, m, st));
                     break;
                 }
                 Ok(_) => {}
@@ -264,19 +285,27 @@ pub(crate) fn estimate_network_gn(
             nu *= 2.0;
         }
         nit += 1;
-        let Some((yt, tt, jt, st)) = accepted else {
+        let Some((yt, tt, p, mut run, m, st)) = accepted else {
             break Termination::LineSearchFailed { trials, last_error };
         };
-        let reduction = (j_now - jt) / j_now.max(jt).max(j_start);
+        let reduction = (j_now - m.j) / j_now.max(m.j).max(j_start);
+        // the gradient at the new point: one adjoint sweep of its run (the tests need it; the
+        // Jacobian is made only if another iteration follows)
+        let gi = run.backward_network()?;
+        njev += 1;
+        let gt = set.pullback(&p, &gi)?;
         y = yt;
         theta = tt;
-        lin = linearize(base, obs, &set, &theta, &scaling.dtheta_dy(&y))?;
-        njev += set.len() as u64;
-        (g, h) = normal_equations(&lin);
-        history.push(lin.misfit.j);
+        misfit = m;
+        lin = None;
+        g = DVector::from_iterator(
+            gt.len(),
+            gt.iter().zip(scaling.dtheta_dy(&y)).map(|(a, b)| a * b),
+        );
+        history.push(misfit.j);
         let info = IterInfo {
             iteration: nit,
-            fun: lin.misfit.j,
+            fun: misfit.j,
             pg_norm: projected_norm(&y, &g, &ylo, &yhi) / j_scale,
             step: 1.0,
             step_norm: st.iter().fold(0.0, |m, x| f64::max(m, x.abs())),
@@ -323,7 +352,7 @@ pub(crate) fn estimate_network_gn(
         problem: set.apply(base, &theta)?,
         restarts: 0,
         x: theta,
-        fun: lin.misfit.j,
+        fun: misfit.j,
         jac,
         nit,
         nfev,
@@ -334,7 +363,7 @@ pub(crate) fn estimate_network_gn(
         termination,
         history,
         trace,
-        misfit: lin.misfit,
+        misfit,
         active,
     })
 }
