@@ -213,7 +213,7 @@ class Scipy:
 
 
 def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", truth=None,
-        state0=None):
+        state0=None, cycles=1):
     """The periodic-restart estimation (module docstring): outer passes of (periodic state at the
     current estimate, inner L-BFGS on the one-cycle misfit from it: SHORT_ITER iterations while
     the estimate moves by more than 1e-3 relative in a pass, MAX_ITER after) until the estimate
@@ -237,6 +237,9 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", t
     for k in range(MAX_OUTER if inner != "gn" else 4 * MAX_OUTER):
         iters = SHORT_ITER if move > 1e-3 else MAX_ITER
         p = one_cycle(base, theta, names, state)
+        if cycles > 1:
+            # runs of `cycles` cycles, the data (obs) on the last
+            p = tg1d.Problem(p.network, dt=base.dt, n_steps=cycles * base.n_steps, initial=state)
         t0 = time.perf_counter()
         if inner == "gn":
             # damped Gauss-Newton (docs/model.md section 6): GN_ITER iterations per pass (it keeps
@@ -282,7 +285,10 @@ def fit(base, names, obs, theta0, lo, hi, inner="tg1d", budget=None, label="", t
             break
     # the misfit at the estimate, one cycle from its own periodic state (the exact periodic
     # objective up to TOL) against the last pass's value
-    J_exact = one_cycle(base, theta, names, state).misfit(obs).J
+    pe = one_cycle(base, theta, names, state)
+    if cycles > 1:
+        pe = tg1d.Problem(pe.network, dt=base.dt, n_steps=cycles * base.n_steps, initial=state)
+    J_exact = pe.misfit(obs).J
     return {"inner": inner, "theta": theta.tolist(), "nit": nit, "nfev": nfev,
             "passes": passes, "J_final_pass": passes[-1]["J"], "J_periodic": float(J_exact),
             "seconds": round(time.perf_counter() - t_all, 1),
@@ -363,6 +369,42 @@ def main() -> int:
         rec = errors(fit(base, names, obs0, theta0, lo, hi, "gn", label="gn", truth=true,
                          budget=a.budget))
         doc["gn"] = rec
+        save()
+    if "gn_oracle" in parts:
+        # the diagnostic of the "oracle" part with Gauss-Newton: one call from the truth's own
+        # periodic state (unknown in practice), no restarts
+        t1, c1 = time.perf_counter(), time.process_time()
+        p = one_cycle(base, theta0, names, state_t)
+        hist = []
+
+        def cb_gn(info):
+            x = np.array([float(info["params"][n]) for n in names])
+            hist.append([round(time.perf_counter() - t1, 1), float(info["fun"]), int(info["nfev"]),
+                         float(np.max(np.abs(x / true - 1)))])
+            log(f"[gn_oracle] {hist[-1]}")
+            if time.perf_counter() - t1 > a.budget:
+                raise StopIteration
+
+        res = tg1d.estimate(p, obs0, params={n: (x, y) for n, x, y in zip(names, lo, hi)},
+                            max_iter=MAX_ITER, method="gauss_newton", log_scale=True,
+                            progress=True, callback=cb_gn)
+        th = np.array([float(res.params[n]) for n in names])
+        doc["gn_oracle"] = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+                                   "njev": int(res.njev), "termination": res.termination,
+                                   "J": float(res.fun),
+                                   "seconds": round(time.perf_counter() - t1, 1),
+                                   "cpu_seconds": round(time.process_time() - c1, 1),
+                                   "history": hist})
+        save()
+    if "gn2" in parts:
+        # Gauss-Newton passes on runs of two cycles with the data on the second (the cycle
+        # before the data damps the start state's lag), each pass from the periodic state at
+        # the last estimate
+        two_t = tg1d.Problem(twin.network, dt=base.dt, n_steps=2 * base.n_steps, initial=state_t)
+        obs2, _, _ = make_data(two_t, skip=1)
+        rec = errors(fit(base, names, obs2, theta0, lo, hi, "gn", label="gn2", truth=true,
+                         budget=a.budget, cycles=2))
+        doc["gn2"] = rec
         save()
     if "ident" in parts:
         # every datum the fits use, the cuff's two values included (one row each, docs/

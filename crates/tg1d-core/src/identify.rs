@@ -73,7 +73,7 @@ pub struct Identifiability {
 }
 
 /// Gauss–Newton matrix, covariance and correlations of `params` at the values in `problem`.
-/// Costs one tangent-linear run per parameter component.
+/// Costs one tangent per parameter component (in runs of [`TANGENT_CHUNK`] directions).
 pub fn identifiability(
     problem: &Problem,
     obs: &Observations,
@@ -109,7 +109,8 @@ pub fn identifiability(
 
 /// [`identifiability`] of a network: `params` by their network names (`"<vessel>.<name>"` or
 /// shared factors), observation sets bound to vessels. Also returns each observed site's
-/// sensitivities (see [`SiteSensitivity`]). One tangent-linear run per parameter component.
+/// sensitivities (see [`SiteSensitivity`]). One tangent per parameter component (in runs of
+/// [`TANGENT_CHUNK`] directions).
 pub fn identifiability_network(
     problem: &NetProblem,
     obs: &[(usize, &Observations)],

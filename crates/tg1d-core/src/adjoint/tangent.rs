@@ -206,43 +206,74 @@ struct VesselDir<'a> {
     ddb0: Vec<f64>,
 }
 
-/// Tangent of one vessel's kernel pass along every direction: `ws` gets the kernel itself,
-/// `dws[k]` its tangent along direction k (state tangent `du[k]`, inputs `vd[k]`). The node's
-/// Jacobian is computed once for all the directions.
+/// Tangent of vessel v's kernel pass along every direction: `ws` gets the kernel itself,
+/// `dws[k][v]` its tangent along direction k (state tangent `du[k]`, inputs `dirs[k][v]`). Each
+/// node's Jacobian is computed once for all the directions, into `jb` (entry `(r, j)` of node
+/// i at `(r NIN + j) n + i`), then each direction's products run along the nodes.
 #[allow(clippy::too_many_arguments)]
 fn tangent_kernels(
-    s: &Setup,
+    ns: &NetSetup,
+    v: usize,
     ws: &mut Workspace,
-    dws: &mut [&mut Workspace],
+    dws: &mut [Vec<Workspace>],
+    jb: &mut Vec<f64>,
     n: usize,
-    a: &[f64],
-    q: &[f64],
-    du: &[(&[f64], &[f64])],
-    vd: &[&VesselDir],
+    u: &[f64],
+    du: &[AVec],
+    dirs: &[Vec<VesselDir>],
 ) -> Result<()> {
+    let s = &ns.vessels[v];
+    let (a, q) = ns.parts(v, u);
     kernel_pass(s, ws, n, a, q)?;
-    for i in 0..s.n {
+    let nn = s.n;
+    jb.resize(6 * NIN * nn, 0.0);
+    for i in 0..nn {
         let (_, jac) = kernel_jac(&s.node_input(i, a[i], q[i]), &s.sc);
-        for (k, dw) in dws.iter_mut().enumerate() {
-            let (d, (da, dq)) = (vd[k].d, du[k]);
-            let dx = [
-                da[i],
-                dq[i],
-                d.a0[i],
-                d.beta0[i],
-                vd[k].dda0[i],
-                vd[k].ddb0[i],
-                d.alpha,
-                d.beta1,
-                d.kr,
-            ];
-            let t = |r: usize| -> f64 { (0..NIN).map(|j| jac[r][j] * dx[j]).sum() };
-            dw.f2[i] = t(0);
-            dw.b2[i] = t(1);
-            dw.h21[i] = t(2);
-            dw.h22[i] = t(3);
-            dw.bu21[i] = t(4);
-            dw.bu22[i] = t(5);
+        for (r, row) in jac.iter().enumerate() {
+            for (j, x) in row.iter().enumerate() {
+                jb[(r * NIN + j) * nn + i] = *x;
+            }
+        }
+    }
+    for (k, dw) in dws.iter_mut().enumerate() {
+        let dw = &mut dw[v];
+        let (da, dq) = ns.parts(v, &du[k]);
+        let vd = &dirs[k][v];
+        let d = vd.d;
+        let cols: [&[f64]; 6] = [da, dq, &d.a0, &d.beta0, &vd.dda0, &vd.ddb0];
+        let scal = [d.alpha, d.beta1, d.kr];
+        let outs: [&mut [f64]; 6] = [
+            &mut dw.f2[..nn],
+            &mut dw.b2[..nn],
+            &mut dw.h21[..nn],
+            &mut dw.h22[..nn],
+            &mut dw.bu21[..nn],
+            &mut dw.bu22[..nn],
+        ];
+        for (r, out) in outs.into_iter().enumerate() {
+            let row = |j: usize| &jb[(r * NIN + j) * nn..(r * NIN + j + 1) * nn];
+            let (j0, j1, j2, j3, j4, j5) = (row(0), row(1), row(2), row(3), row(4), row(5));
+            let (j6, j7, j8) = (row(6), row(7), row(8));
+            let (c0, c1, c2, c3, c4, c5) = (
+                &cols[0][..nn],
+                &cols[1][..nn],
+                &cols[2][..nn],
+                &cols[3][..nn],
+                &cols[4][..nn],
+                &cols[5][..nn],
+            );
+            // the sum in the order of the inputs (that of the one-node product it replaces)
+            for i in 0..nn {
+                out[i] = j0[i] * c0[i]
+                    + j1[i] * c1[i]
+                    + j2[i] * c2[i]
+                    + j3[i] * c3[i]
+                    + j4[i] * c4[i]
+                    + j5[i] * c5[i]
+                    + j6[i] * scal[0]
+                    + j7[i] * scal[1]
+                    + j8[i] * scal[2];
+            }
         }
     }
     Ok(())
@@ -379,6 +410,8 @@ struct TangentScratch {
     dxq: Vec<f64>,
     /// the viscous step's matrix (visco-elastic vessels)
     lin: ViscoLin,
+    /// the kernel Jacobians of one vessel's nodes
+    jb: Vec<f64>,
 }
 
 impl TangentScratch {
@@ -394,6 +427,7 @@ impl TangentScratch {
             dxa: vec![0.0; k],
             dxq: vec![0.0; k],
             lin: ViscoLin::default(),
+            jb: Vec::new(),
         }
     }
 }
@@ -420,16 +454,13 @@ fn tangent_net_step(
     for v in 0..nv {
         let s = &ns.vessels[v];
         let (a, q) = ns.parts(v, u);
-        let dparts: Vec<(&[f64], &[f64])> = du.iter().map(|d| ns.parts(v, d)).collect();
-        let vds: Vec<&VesselDir> = dirs.iter().map(|d| &d[v]).collect();
-        let mut dw: Vec<&mut Workspace> = dws.iter_mut().map(|d| &mut d[v]).collect();
-        tangent_kernels(s, &mut ws[v], &mut dw, n, a, q, &dparts, &vds)
+        tangent_kernels(ns, v, &mut ws[v], dws, &mut sc.jb, n, u, du, dirs)
             .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
         for side in [Side::Inlet, Side::Outlet] {
             if s.bc(side).kind != BcKind::Junction {
                 for k in 0..nd {
-                    let (da, dq) = dparts[k];
-                    let vd = vds[k];
+                    let (da, dq) = ns.parts(v, &du[k]);
+                    let vd = &dirs[k][v];
                     let (x, dx) =
                         tangent_boundary(s, side, n, a, q, da, dq, vd.d, &vd.dda0, &vd.ddb0)
                             .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
