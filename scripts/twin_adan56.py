@@ -396,6 +396,37 @@ def main() -> int:
                                    "cpu_seconds": round(time.process_time() - c1, 1),
                                    "history": hist})
         save()
+    if "gn_noise" in parts:
+        # noisy data, one Gauss-Newton call per seed from the truth and its periodic state (the
+        # state the standard errors of the "ident" part linearize about): converged fits, to
+        # compare the spread of the estimates with the standard errors
+        doc.setdefault("gn_noisy", [])
+        for level in [float(x) for x in a.levels.split(",")]:
+            for s_ in range(a.seeds):
+                seed = 100 + s_
+                if any(r["level"] == level and r["seed"] == seed for r in doc["gn_noisy"]):
+                    continue
+                obs, _, _ = make_data(twin, level, seed)
+                t1, c1 = time.perf_counter(), time.process_time()
+                deadline = t1 + a.noise_budget
+
+                def stop_gn(*_):
+                    if time.perf_counter() > deadline:
+                        raise StopIteration
+
+                res = tg1d.estimate(one_cycle(base, true, names, state_t), obs,
+                                    params={n: (x, y) for n, x, y in zip(names, lo, hi)},
+                                    max_iter=20, method="gauss_newton", log_scale=True,
+                                    progress=True, callback=stop_gn)
+                th = np.array([float(res.params[n]) for n in names])
+                rec = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+                              "termination": res.termination, "J": float(res.fun),
+                              "seconds": round(time.perf_counter() - t1, 1),
+                              "cpu_seconds": round(time.process_time() - c1, 1)})
+                rec.update(level=level, seed=seed)
+                log(f"[gn_noise] {json.dumps({k: v for k, v in rec.items() if k not in ('theta', 'rel_error')})}")
+                doc["gn_noisy"].append(rec)
+                save()
     if "gn2" in parts:
         # Gauss-Newton passes on runs of two cycles with the data on the second (the cycle
         # before the data damps the start state's lag), each pass from the periodic state at
