@@ -391,15 +391,21 @@ def test_restart_every_starts_later_runs_from_the_iterates_end_state():
         tg1d.estimate(single, o, params={"r1": (10.0, 1e3)}, restart_every=2)
 
 
-def test_log_scale_recovers_the_twin_and_a_single_vessel_refuses_it():
-    problem = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
-    truth = problem.with_params(**{"c1.r2": 3.0e4})
+def twin_flux(truth):
+    """The flux of ``truth`` at three nodes of every vessel, every 20 steps (step 0 left out)."""
     sim = truth.simulate(every=20)
     obs = []
-    for name in problem.network.names:
+    for name in truth.network.names:
         s = sim[name]
         idx = [s.z.size // 4, s.z.size // 2, (3 * s.z.size) // 4]
         obs.append(tg1d.Observations(z=s.z[idx], t=sim.t[1:], flux=s.flux[1:, idx], vessel=name))
+    return obs
+
+
+def test_log_scale_recovers_the_twin_and_a_single_vessel_refuses_it():
+    problem = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
+    truth = problem.with_params(**{"c1.r2": 3.0e4})
+    obs = twin_flux(truth)
     res = tg1d.estimate(problem, obs, params={"c1.r2": (1e3, 1e6)}, log_scale=True)
     assert res.success
     assert float(res.params["c1.r2"]) == pytest.approx(3.0e4, rel=1e-4)
@@ -414,18 +420,12 @@ def test_log_scale_recovers_the_twin_and_a_single_vessel_refuses_it():
 
 def test_gauss_newton_recovers_the_twin_in_fewer_iterations_and_bad_methods_are_named():
     """``method="gauss_newton"``: the noise-free twin of a resistance and a reflection coefficient
-    (scaled in its logarithm and linearly) comes back to
-    1e-8 in fewer iterations than L-BFGS, with one tangent run per component and one adjoint
-    gradient per iteration (``njev``); an unknown method and the periodic restart with it are refused by
-    name."""
+    (scaled in its logarithm and linearly) comes back to 1e-8 in fewer iterations than L-BFGS,
+    with one tangent run per component and one adjoint gradient per iteration (``njev``); an
+    unknown method and the periodic restart with it are refused by name."""
     problem = tg1d.Problem(bifurcation(), dt=DT, n_steps=N_STEPS)
     truth = problem.with_params(**{"c1.r1": 1800.0, "c2.rt": 0.45})
-    sim = truth.simulate(every=20)
-    obs = []
-    for name in problem.network.names:
-        s = sim[name]
-        idx = [s.z.size // 4, s.z.size // 2, (3 * s.z.size) // 4]
-        obs.append(tg1d.Observations(z=s.z[idx], t=sim.t[1:], flux=s.flux[1:, idx], vessel=name))
+    obs = twin_flux(truth)
     params = {"c1.r1": (100.0, 1e5), "c2.rt": (-0.9, 0.9)}
     gn = tg1d.estimate(problem, obs, params=params, method="gauss_newton", log_scale=True)
     lb = tg1d.estimate(problem, obs, params=params, log_scale=True)

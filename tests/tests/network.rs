@@ -369,6 +369,29 @@ fn tube(n: usize, cut: bool) -> NetProblem {
     NetProblem::new(net, dt, n_steps, None).unwrap()
 }
 
+/// A cuff at `z_cuff` (systolic and diastolic values that the test networks do not fit) and a
+/// mean flow at `z_mean`, over `[0, t_end]`.
+fn cuff_and_mean_flow(z_cuff: f64, z_mean: f64, t_end: f64) -> Vec<tg1d_core::clinical::Clinical> {
+    use tg1d_core::clinical::{Clinical, CuffPressure, MeanFlow, DEFAULT_SHARPNESS};
+    vec![
+        Clinical::Cuff(CuffPressure {
+            z: z_cuff,
+            window: (0.0, t_end),
+            systolic: PEXT + 3.0e3,
+            diastolic: PEXT - 1.0e3,
+            weight_systolic: 1e-3,
+            weight_diastolic: 1e-3,
+            sharpness: DEFAULT_SHARPNESS,
+        }),
+        Clinical::MeanFlow(MeanFlow {
+            z: z_mean,
+            window: (0.0, t_end),
+            value: 0.5,
+            weight: 2.0,
+        }),
+    ]
+}
+
 /// Tangents along several directions in one run (`tangent_network_many`: one forward step and
 /// one kernel Jacobian per node and step for all of them) are the runs along each direction
 /// alone, bit for bit: every topology, both junction pressures, waveform pressure rows and
@@ -376,7 +399,6 @@ fn tube(n: usize, cut: bool) -> NetProblem {
 #[test]
 fn tangents_along_several_directions_at_once_are_the_runs_along_each_bitwise() {
     use tg1d_core::adjoint::{tangent_network_many, TangentRun};
-    use tg1d_core::clinical::{Clinical, CuffPressure, MeanFlow, DEFAULT_SHARPNESS};
     let bits = |t: &TangentRun| -> Vec<u64> {
         let mut v = vec![t.dj.to_bits(), t.misfit.j.to_bits()];
         for x in [
@@ -398,23 +420,7 @@ fn tangents_along_several_directions_at_once_are_the_runs_along_each_bitwise() {
             let mut obs = net_obs(&p);
             let (v1, o1) = obs[1].clone();
             let o1 = o1
-                .with_clinical(vec![
-                    Clinical::Cuff(CuffPressure {
-                        z: 0.3,
-                        window: (0.0, t_end),
-                        systolic: PEXT + 3.0e3,
-                        diastolic: PEXT - 1.0e3,
-                        weight_systolic: 1e-3,
-                        weight_diastolic: 1e-3,
-                        sharpness: DEFAULT_SHARPNESS,
-                    }),
-                    Clinical::MeanFlow(MeanFlow {
-                        z: 0.2,
-                        window: (0.0, t_end),
-                        value: 0.5,
-                        weight: 2.0,
-                    }),
-                ])
+                .with_clinical(cuff_and_mean_flow(0.3, 0.2, t_end))
                 .unwrap();
             obs[1] = (v1, o1);
             let o = refs(&obs);
@@ -1068,7 +1074,7 @@ fn the_log_scaled_twin_recovers_the_truth_and_reports_the_gradient_in_own_units(
 #[test]
 fn gauss_newton_has_the_adjoint_gradient_and_recovers_the_twin_in_few_iterations() {
     use tg1d_core::adjoint::gradient_network;
-    use tg1d_core::clinical::{Clinical, CuffPressure, FlowSplit, MeanFlow, DEFAULT_SHARPNESS};
+    use tg1d_core::clinical::{Clinical, FlowSplit};
     use tg1d_core::optim::{estimate, estimate_network, Bounds, EstimateOptions, Method};
     let (p, params, truth_x, data, bounds) = bifurcation_twin([(0.5, 2.0), (0.5, 2.0)]);
     let set = NetParamSet::new(&p, &params).unwrap();
@@ -1088,23 +1094,7 @@ fn gauss_newton_has_the_adjoint_gradient_and_recovers_the_twin_in_few_iterations
     mixed[1] = (v1, o1);
     let (v0, o0) = mixed[0].clone();
     let o0 = o0
-        .with_clinical(vec![
-            Clinical::Cuff(CuffPressure {
-                z: 0.5,
-                window: (0.0, t_end),
-                systolic: PEXT + 3.0e3,
-                diastolic: PEXT - 1.0e3,
-                weight_systolic: 1e-3,
-                weight_diastolic: 1e-3,
-                sharpness: DEFAULT_SHARPNESS,
-            }),
-            Clinical::MeanFlow(MeanFlow {
-                z: 0.3,
-                window: (0.0, t_end),
-                value: 0.5,
-                weight: 2.0,
-            }),
-        ])
+        .with_clinical(cuff_and_mean_flow(0.5, 0.3, t_end))
         .unwrap();
     mixed[0] = (v0, o0);
     let (v2, o2) = mixed[2].clone();

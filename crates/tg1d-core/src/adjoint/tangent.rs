@@ -4,7 +4,7 @@
 use super::InputVector;
 use crate::error::{Result, Tg1dError};
 use crate::forward::junction;
-use crate::forward::net::{side_ix, solve_junction, NetSetup, NetWorkspace};
+use crate::forward::net::{side_ix, solve_junction, vessel_solve, NetSetup, NetWorkspace};
 use crate::forward::visco::{self, ViscoLin};
 use crate::forward::{
     assemble_rhs, boundary_system, compat, element, kernel_pass, solve2x2, windkessel_row_jac,
@@ -293,24 +293,11 @@ fn forward_interior(
     qn: &mut [f64],
     lin: &mut ViscoLin,
 ) {
-    let nn = s.n;
-    let [[xl0, xl1], [xr0, xr1]] = ends;
+    // the forward step's own interior (and viscous correction, docs/model.md §14)
     assemble_rhs(s, ws, a, q);
-    let (h0, hl) = (s.h[0] / 6.0, s.h[nn - 2] / 6.0);
-    ws.ra[1] -= h0 * xl0;
-    ws.rq[1] -= h0 * xl1;
-    ws.ra[nn - 2] -= hl * xr0;
-    ws.rq[nn - 2] -= hl * xr1;
-    s.mass.solve2(&mut ws.ra[1..nn - 1], &mut ws.rq[1..nn - 1]);
-    an[1..nn - 1].copy_from_slice(&ws.ra[1..nn - 1]);
-    qn[1..nn - 1].copy_from_slice(&ws.rq[1..nn - 1]);
-    an[0] = xl0;
-    qn[0] = xl1;
-    an[nn - 1] = xr0;
-    qn[nn - 1] = xr1;
+    vessel_solve(s, &ends, &mut ws.ra[..s.n], &mut ws.rq[..s.n], an, qn);
     if let Some(v) = &s.visco {
-        // the Kelvin–Voigt correction (docs/model.md §14); its matrix for the tangents
-        visco::correct(v, an, qn, &mut ws.ra, &mut ws.rq);
+        // its matrix for the tangents
         lin.at(v, an, qn);
     }
 }

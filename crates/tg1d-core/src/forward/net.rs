@@ -17,9 +17,9 @@
 use super::junction::{self, EndEq};
 use super::parallel::TwoCores;
 use super::{
-    assemble_rhs, assemble_rhs_with, boundary_system, boundary_system_with, compat, compat4,
-    kernel_pass, kernel_pass_checked, solve2x2, BcKind, Compat, ElemGeom, EndRef, KernelConsts,
-    NodeConsts, Setup, Side, Workspace,
+    assemble_rhs, assemble_rhs_with, boundary_system_with, compat, compat4, kernel_pass,
+    kernel_pass_checked, solve2x2, BcKind, Compat, ElemGeom, EndRef, KernelConsts, NodeConsts,
+    Setup, Side, Workspace,
 };
 use crate::error::{Result, Tg1dError};
 use crate::model::Problem;
@@ -478,30 +478,23 @@ pub(crate) fn vessel_boundaries(
     a: &[f64],
     q: &[f64],
 ) -> Result<()> {
-    for side in [Side::Inlet, Side::Outlet] {
-        if s.bc(side).kind != BcKind::Junction {
-            let sys = boundary_system(s, side, n, a, q)?;
-            let x = solve2x2(&sys.theta, &sys.t);
-            ub[side_ix(side)] = [x[0], x[1]];
-        }
-    }
-    Ok(())
+    vessel_boundaries_with(s, ub, n, a, q, |side| compat(s, side, a, q))
 }
 
-/// [`vessel_boundaries`] from the ends' compatibility conditions `c` (inlet, outlet) computed
-/// beforehand ([`all_compat`]).
+/// [`vessel_boundaries`] with each end's compatibility condition from `comp` (computed there,
+/// or beforehand by [`all_compat`]).
 #[inline]
-fn vessel_boundaries_from(
+fn vessel_boundaries_with(
     s: &Setup,
     ub: &mut [[f64; 2]; 2],
     n: usize,
     a: &[f64],
     q: &[f64],
-    c: &[Compat; 2],
+    comp: impl Fn(Side) -> Compat,
 ) -> Result<()> {
     for side in [Side::Inlet, Side::Outlet] {
         if s.bc(side).kind != BcKind::Junction {
-            let sys = boundary_system_with(s, side, n, a, q, c[side_ix(side)])?;
+            let sys = boundary_system_with(s, side, n, a, q, comp(side))?;
             let x = solve2x2(&sys.theta, &sys.t);
             ub[side_ix(side)] = [x[0], x[1]];
         }
@@ -598,15 +591,12 @@ pub(crate) fn solve_junction(
     n: usize,
     u: &[f64],
 ) -> Result<()> {
-    let js = &ns.junctions[j];
-    let pref = ns.vessels[js.ends[0].0].pext;
-    for (m, &(v, side)) in js.ends.iter().enumerate() {
+    for &(v, side) in &ns.junctions[j].ends {
         let s = &ns.vessels[v];
         let (a, q) = ns.parts(v, u);
-        nw.jeq[m] = end_eq(s, side, &compat(s, side, a, q), pref);
-        nw.ja[m] = a[s.side_nodes(side).0];
+        nw.ends[v][side_ix(side)] = compat(s, side, a, q);
     }
-    junction_root(ns, nw, j, n)
+    solve_junction_from(ns, nw, j, n, u)
 }
 
 /// [`solve_junction`] from the ends' compatibility conditions in `nw.ends` ([`all_compat`]).
@@ -624,14 +614,6 @@ fn solve_junction_from(
         nw.jeq[m] = end_eq(s, side, &nw.ends[v][side_ix(side)], pref);
         nw.ja[m] = u[ns.offs[v] + s.side_nodes(side).0];
     }
-    junction_root(ns, nw, j, n)
-}
-
-/// Junction j's Newton solve from the end data in `nw.jeq` and the start `nw.ja`, its root
-/// into `nw.ub`.
-#[inline]
-fn junction_root(ns: &NetSetup, nw: &mut NetWorkspace, j: usize, n: usize) -> Result<()> {
-    let js = &ns.junctions[j];
     let k = js.ends.len();
     junction::newton(
         &nw.jeq[..k],
@@ -692,8 +674,11 @@ fn fused_step(
     all_compat(ns, u, &mut nw.ends);
     for v in 0..nv {
         let (a, q) = ns.parts(v, u);
-        vessel_boundaries_from(&ns.vessels[v], &mut nw.ub[v], n, a, q, &nw.ends[v])
-            .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
+        let c = nw.ends[v];
+        vessel_boundaries_with(&ns.vessels[v], &mut nw.ub[v], n, a, q, |side| {
+            c[side_ix(side)]
+        })
+        .map_err(|e| e.in_vessel(&ns.names[v], nv))?;
     }
     for j in 0..ns.junctions.len() {
         solve_junction_from(ns, nw, j, n, u)?;

@@ -21,7 +21,7 @@
 //! parameters), where its steps follow the determined directions at once.
 
 use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Scaling};
-use super::network::{layout, NetBounds, NetEstimateResult};
+use super::network::{active_bounds, layout, NetBounds, NetEstimateResult};
 use super::projected_lbfgs::Termination;
 use crate::adjoint::GradientRun;
 use crate::error::{Result, Tg1dError};
@@ -101,7 +101,9 @@ fn linearize(
 
 /// The model values of a tangent run in the order of its columns.
 fn model_values(t: &crate::adjoint::TangentRun) -> Vec<f64> {
-    let mut m = Vec::with_capacity(column(t).len());
+    let mut m = Vec::with_capacity(
+        t.area.len() + t.flux.len() + t.pressure.len() + t.clinical_values.len(),
+    );
     m.extend_from_slice(&t.area);
     m.extend_from_slice(&t.flux);
     m.extend_from_slice(&t.pressure);
@@ -335,17 +337,7 @@ pub(crate) fn estimate_network_gn(
         .zip(&scaling.dtheta_dy(&y))
         .map(|(gy, s)| gy / s)
         .collect();
-    let active = (0..theta.len())
-        .map(|i| {
-            if theta[i] <= lo[i] && jac[i] >= 0.0 {
-                -1
-            } else if theta[i] >= hi[i] && jac[i] <= 0.0 {
-                1
-            } else {
-                0
-            }
-        })
-        .collect();
+    let active = active_bounds(&theta, &lo, &hi, &jac);
     Ok(NetEstimateResult {
         names: set.names(&base.network),
         sizes: set.sizes.clone(),

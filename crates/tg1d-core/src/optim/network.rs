@@ -205,6 +205,22 @@ impl Gradient for NetObjective<'_> {
     }
 }
 
+/// Per component: -1 at its lower bound with `jac` pushing it down, +1 at its upper bound with
+/// `jac` pushing it up, 0 otherwise (`NetEstimateResult::active`).
+pub(super) fn active_bounds(theta: &[f64], lo: &[f64], hi: &[f64], jac: &[f64]) -> Vec<i8> {
+    (0..theta.len())
+        .map(|i| {
+            if theta[i] <= lo[i] && jac[i] >= 0.0 {
+                -1
+            } else if theta[i] >= hi[i] && jac[i] <= 0.0 {
+                1
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
 /// The parameter set, the bounds over theta and the start.
 pub(super) type Layout = (NetParamSet, Vec<f64>, Vec<f64>, Vec<f64>);
 
@@ -387,17 +403,7 @@ pub fn estimate_network(
         .zip(&scaling.dtheta_dy(&y))
         .map(|(g, s)| g * j_scale / s)
         .collect();
-    let active = (0..theta.len())
-        .map(|i| {
-            if theta[i] <= lo[i] && jac[i] >= 0.0 {
-                -1
-            } else if theta[i] >= hi[i] && jac[i] <= 0.0 {
-                1
-            } else {
-                0
-            }
-        })
-        .collect();
+    let active = active_bounds(&theta, &lo, &hi, &jac);
     let trace = trace.lock().map(|t| t.clone()).unwrap_or_default();
     let mut history = vec![f_start];
     history.extend(trace.iter().map(|i| i.fun));
