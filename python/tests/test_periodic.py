@@ -164,7 +164,7 @@ def test_progress_line_and_callback(capsys):
     assert np.isnan(seen[0]["dp_max_mmhg"]) and seen[-1]["converged"]
     assert seen[-1]["dp_max_mmhg"] == pytest.approx(max(r["dp_max_mmhg"] for r in res.report.values()))
     assert set(seen[0]) == {"cycle", "max_cycles", "vessel", "dp_max_mmhg", "rel", "ratio",
-                            "converged", "seconds", "elapsed"}
+                            "converged", "accelerated", "seconds", "elapsed"}
 
     def stop(info):
         if info["cycle"] == 2:
@@ -181,6 +181,29 @@ def test_progress_line_and_callback(capsys):
         problem.periodic(callback=boom)
 
 
+def test_anderson_gives_a_better_periodic_state_in_fewer_cycles(bif):
+    problem, plain = bif
+    infos = []
+    res = problem.periodic(tol_mmhg=0.5, max_cycles=40, anderson=3, callback=infos.append)
+    assert res.converged and res.anderson == 3 and res.fallbacks == 0 and plain.anderson == 0
+    assert res.cycles <= plain.cycles
+    acc = [i["accelerated"] for i in infos]
+    assert any(acc) and not acc[-1]
+    for name in res.names:
+        h = res.report[name]["history"]["accelerated"]
+        assert h.dtype == bool and h.tolist() == acc
+    # each state restarted for one more cycle: Anderson's changes far less than the plain one's
+    # (0.032 against 0.217 mmHg when written)
+    def one_more(r):
+        nxt = r.problem.simulate(every=r.every)
+        return max(np.abs(nxt[n].pressure - r.simulation[n].pressure).max() for n in r.names)
+    assert 5 * one_more(res) < one_more(plain) < 0.5 * MMHG
+    # a tight tolerance: far fewer cycles
+    tight = [problem.periodic(tol_mmhg=1e-4, max_cycles=200, anderson=m, every=800) for m in (0, 3)]
+    assert all(r.converged for r in tight)
+    assert 2 * tight[1].cycles <= tight[0].cycles, [r.cycles for r in tight]
+
+
 def test_misuse_and_failures_are_typed_errors():
     problem = bifurcation()
     assert issubclass(tg1d.NotPeriodicError, tg1d.Tg1dError)
@@ -195,6 +218,8 @@ def test_misuse_and_failures_are_typed_errors():
         ({"every": 0}, "every.*at least 1"),
         ({"callback": 3}, "callback.*callable"),
         ({"progress": "yes"}, "progress"),
+        ({"anderson": -1}, "anderson.*non-negative"),
+        ({"anderson": 21}, "anderson.*at most 20"),
     ]:
         with pytest.raises(tg1d.InputError, match=match):
             problem.periodic(**kw)

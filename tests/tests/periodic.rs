@@ -211,6 +211,7 @@ fn per_vessel_diagnostics_are_those_computed_by_hand() {
         max_cycles: 4,
         every: Some(100),
         require_converged: false,
+        anderson: 0,
     };
     let run = run_network_to_periodic(&p, &o).unwrap();
     let r = &run.report;
@@ -385,6 +386,7 @@ fn a_single_vessel_gives_bitwise_the_former_driver() {
                 max_cycles: 30,
                 every: Some(every),
                 require_converged: false,
+                anderson: 0,
             },
         )
         .unwrap();
@@ -715,4 +717,67 @@ fn the_periodic_restart_removes_the_bias_of_a_start_from_rest() {
     // one cycle per run: the coupled iteration of start and estimate is slower (8.0e-2 after
     // 100 iterations, 3.0e-2 after 200)
     assert!(err(&one.x) > 5.0 * err(&restarted.x));
+}
+
+/// Anderson acceleration (docs/model.md §9, "Anderson acceleration"): to a tight tolerance the
+/// bifurcation's periodic state comes in far fewer cycles; it is the plain iteration's periodic
+/// state (within what the tolerances allow) and restarted it changes by less than the
+/// tolerance; a mixed cycle is flagged and never ends the run (the last cycle continues the one
+/// before); the run is deterministic; too large a memory is refused by name.
+#[test]
+fn anderson_reaches_the_same_periodic_state_in_fewer_cycles() {
+    let p = bifurcation();
+    let tol = 1e-5; // mmHg
+    let o = |m| PeriodicOptions {
+        tol_mmhg: Some(tol),
+        max_cycles: 200,
+        every: Some(100),
+        anderson: m,
+        ..PeriodicOptions::default()
+    };
+    let plain = run_network_to_periodic(&p, &o(0)).unwrap();
+    let fast = run_network_to_periodic(&p, &o(3)).unwrap();
+    assert!(plain.report.converged() && fast.report.converged());
+    let (cp, ca) = (plain.report.cycles, fast.report.cycles);
+    assert!(
+        2 * ca <= cp,
+        "Anderson {ca} cycles against {cp} plain: not the acceleration expected"
+    );
+    assert_eq!(fast.report.fallbacks, 0);
+    // the last cycle continues the one before, an earlier one was mixed
+    let h = &fast.report.vessels[0].history;
+    assert!(!h[h.len() - 1].accelerated);
+    assert!(h.iter().any(|c| c.accelerated));
+    // one periodic state: the two runs' waveforms differ by about the tolerances at most
+    let d = dp_max(&p, &plain.last, &fast.last);
+    for (v, d) in d.iter().enumerate() {
+        assert!(*d < 10.0 * tol * MMHG, "vessel {v}: {} mmHg apart", d / MMHG);
+    }
+    // restarted: one more cycle changes by less than the tolerance
+    let tr = simulate_network(&fast.next_problem(), 100).unwrap();
+    for (v, d) in dp_max(&p, &tr, &fast.last).iter().enumerate() {
+        assert!(*d < tol * MMHG, "vessel {v}: {} mmHg", d / MMHG);
+    }
+    // deterministic
+    let again = run_network_to_periodic(&p, &o(3)).unwrap();
+    assert_eq!(again.report.cycles, ca);
+    for v in 0..3 {
+        assert_eq!(again.last.area[v], fast.last.area[v]);
+        assert_eq!(again.last.flux[v], fast.last.flux[v]);
+    }
+    // anderson = 0 is the plain driver, bitwise
+    let default = run_network_to_periodic(
+        &p,
+        &PeriodicOptions {
+            tol_mmhg: Some(tol),
+            max_cycles: 200,
+            every: Some(100),
+            ..PeriodicOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(default.report.cycles, cp);
+    assert_eq!(default.last.area[1], plain.last.area[1]);
+    let e = run_network_to_periodic(&p, &o(21)).unwrap_err();
+    says(e, &["anderson", "at most 20"]);
 }

@@ -7,6 +7,7 @@ use crate::errors::{input_err, Result};
 use crate::gil::{detached, Interrupt};
 use crate::network::{net_simulation, pressures_of};
 use crate::problem::{ProblemKind, PyProblem, PySimulation};
+use numpy::PyArray1;
 use pyo3::exceptions::PyStopIteration;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -17,7 +18,7 @@ use tg1d_core::forward::periodic::{
 use tg1d_core::network::NetProblem;
 
 /// The keywords of `Problem.periodic`.
-const KEYWORDS: [&str; 7] = [
+const KEYWORDS: [&str; 8] = [
     "tol_mmhg",
     "rtol",
     "max_cycles",
@@ -25,6 +26,7 @@ const KEYWORDS: [&str; 7] = [
     "progress",
     "callback",
     "require_converged",
+    "anderson",
 ];
 
 /// The result of `Problem.periodic`: how the run ended, the periodic state, the last cycle,
@@ -66,6 +68,12 @@ fn options_of(
                 }
             }
             "every" => o.every = opt_none(v).map(|x| count(x, "every")).transpose()?,
+            "anderson" => {
+                o.anderson = match opt_none(v) {
+                    Some(x) => count(x, "anderson")?,
+                    None => 0,
+                }
+            }
             "progress" => {
                 progress = opt_none(v)
                     .map(|x| flag(x, "progress"))
@@ -115,6 +123,7 @@ fn info_dict<'py>(py: Python<'py>, c: &CycleProgress<'_>) -> PyResult<Bound<'py,
     d.set_item("rel", c.rel)?;
     d.set_item("ratio", c.ratio)?;
     d.set_item("converged", c.converged)?;
+    d.set_item("accelerated", c.accelerated)?;
     d.set_item("seconds", c.seconds)?;
     d.set_item("elapsed", c.elapsed)?;
     Ok(d)
@@ -131,8 +140,16 @@ fn progress_line(c: &CycleProgress<'_>) -> String {
         )
     };
     format!(
-        "tg1d: periodic: cycle {}/{}: {dp}, {:.2} s/cycle, {:.1} s in all",
-        c.cycle, c.max_cycles, c.seconds, c.elapsed
+        "tg1d: periodic: cycle {}/{}{}: {dp}, {:.2} s/cycle, {:.1} s in all",
+        c.cycle,
+        c.max_cycles,
+        if c.accelerated {
+            " (Anderson's start; change from start to end)"
+        } else {
+            ""
+        },
+        c.seconds,
+        c.elapsed
     )
 }
 
@@ -324,6 +341,16 @@ impl PyPeriodicResult {
     fn rtol(&self) -> Option<f64> {
         self.report.options.rtol
     }
+    /// Anderson's memory (0: off)
+    #[getter]
+    fn anderson(&self) -> usize {
+        self.report.options.anderson
+    }
+    /// Anderson's mixes given up (the cycle run again from the end of the one before)
+    #[getter]
+    fn fallbacks(&self) -> usize {
+        self.report.fallbacks
+    }
     /// wall time of the run, s
     #[getter]
     fn seconds(&self) -> f64 {
@@ -397,6 +424,10 @@ impl PyPeriodicResult {
             hist.set_item("dp_rms_mid_mmhg", col(&|c| c.dp_rms_mid / MMHG))?;
             hist.set_item("rel", col(&|c| c.rel))?;
             hist.set_item("ratio", col(&|c| c.ratio))?;
+            hist.set_item(
+                "accelerated",
+                PyArray1::from_vec(py, v.history.iter().map(|c| c.accelerated).collect()),
+            )?;
             d.set_item("history", hist)?;
             out.set_item(&v.name, d)?;
         }

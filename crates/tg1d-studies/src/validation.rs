@@ -1075,6 +1075,7 @@ pub fn run_problem(data: &CaseData, problem: &Problem, opts: &ModelOptions) -> R
         max_cycles: opts.max_cycles,
         every: Some(opts.steps_per_ms),
         require_converged: false,
+        anderson: 0,
     };
     let run = run_to_periodic(problem, &popts)?;
     let model = model_cycle(&run.problem, &run.last);
@@ -1122,6 +1123,7 @@ pub fn periodic_start(
         max_cycles: opts.max_cycles,
         every: Some(problem.n_steps()),
         require_converged: false,
+        anderson: 0,
     };
     let run = run_to_periodic(problem, &popts)?;
     let n = run.last.n_nodes;

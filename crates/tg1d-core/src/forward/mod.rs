@@ -6,6 +6,7 @@ pub mod junction;
 mod kernel;
 pub mod net;
 pub mod parallel;
+pub(crate) mod anderson;
 pub mod periodic;
 pub mod tridiag;
 pub(crate) mod visco;

@@ -19,7 +19,18 @@
 //! * `rtol`: the relative change of the state at the start of the cycle,
 //!   `max_i max(|dA_i| / A0_i, |dQ_i| / max|Q|)`, `max|Q|` over the vessel's kept states of the
 //!   cycle (defined from the first cycle on, against the initial state).
+//!
+//! With `anderson = m > 0` the start of a cycle is, once two cycles have been run from the
+//! iteration's own states, Anderson's mix of the last `m + 1` cycles ([`super::anderson`]) instead
+//! of the end of the cycle before. A cycle that starts from a mixed state cannot be compared
+//! with the one before (it did not start where that one ended): its change is the change of the
+//! state from the cycle's start to its end, in the same units (`CycleChange::accelerated`), and it
+//! never ends the run. When that change is below half the tolerance the next cycle starts at the
+//! end of this one, and the comparison of those two ends the run as without acceleration. A
+//! mixed start that is not a state (an area <= 0), a mix whose cycle fails, or one that does not
+//! decrease the residual starts the history again from the last cycle.
 
+use super::anderson::Anderson;
 use super::net::{simulate_network, NetTrajectory};
 use super::Trajectory;
 use crate::error::{Result, Tg1dError};
@@ -35,6 +46,9 @@ pub const MMHG: f64 = 1333.22;
 /// About this many states of a cycle are kept (and compared) when `every` is not given
 /// (openBF's `jump` default).
 pub const KEPT_PER_CYCLE: usize = 100;
+
+/// At most this many differences in Anderson's mix ([`PeriodicOptions::anderson`]).
+pub const MAX_ANDERSON: usize = 20;
 
 /// Options of [`run_network_to_periodic`] and [`run_to_periodic`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -52,6 +66,9 @@ pub struct PeriodicOptions {
     pub every: Option<usize>,
     /// at the cap, fail with [`Tg1dError::NotPeriodic`] rather than return `converged == false`
     pub require_converged: bool,
+    /// Anderson acceleration with this many differences of past cycles (0: off, each cycle
+    /// starts where the one before ended; see the module docs)
+    pub anderson: usize,
 }
 
 impl Default for PeriodicOptions {
@@ -62,6 +79,7 @@ impl Default for PeriodicOptions {
             max_cycles: 50,
             every: None,
             require_converged: false,
+            anderson: 0,
         }
     }
 }
@@ -90,6 +108,15 @@ impl PeriodicOptions {
         }
         if self.every == Some(0) {
             return Err(Tg1dError::input("every", "must be at least 1 (or None)"));
+        }
+        if self.anderson > MAX_ANDERSON {
+            return Err(Tg1dError::input(
+                "anderson",
+                format!(
+                    "must be at most {MAX_ANDERSON} differences (got {}): a few are enough, 3 is a good choice (0: off)",
+                    self.anderson
+                ),
+            ));
         }
         Ok(())
     }
@@ -137,6 +164,11 @@ pub struct CycleChange {
     /// the largest of `dp_max / tol_mmhg` and `rel / rtol` over the criteria in use (infinite
     /// at cycle 1 with the pressure criterion); below 1 passes
     pub ratio: f64,
+    /// the cycle started from Anderson's mix, not from the end of the cycle before: `dp_max` is
+    /// then the change of the pressure from the cycle's start to its end (`dp_t` the period,
+    /// `dp_rms_mid` that change at the middle node), and the cycle cannot end the run
+    #[serde(default)]
+    pub accelerated: bool,
 }
 
 /// One vessel's convergence.
@@ -183,6 +215,10 @@ pub struct PeriodicReport {
     pub vessels: Vec<VesselReport>,
     /// the options of the run
     pub options: PeriodicOptions,
+    /// Anderson's mixes given up (a start with an area <= 0, or whose cycle failed): the cycle
+    /// was run again from the end of the cycle before
+    #[serde(default)]
+    pub fallbacks: usize,
 }
 
 /// What the progress callback sees after each cycle.
@@ -202,6 +238,8 @@ pub struct CycleProgress<'a> {
     pub ratio: f64,
     /// every vessel passes
     pub converged: bool,
+    /// the cycle started from Anderson's mix (its change is from its start to its end)
+    pub accelerated: bool,
     /// wall time of this cycle, s
     pub seconds: f64,
     /// wall time since the start, s
@@ -333,13 +371,38 @@ pub fn run_network_to_periodic_with(
     let mut prev_p: Option<Vec<Vec<f64>>> = None;
     let mut status = PeriodicStatus::MaxCycles;
     let mut cycle = 0;
+    let mut acc =
+        (opts.anderson > 0).then(|| Anderson::new(opts.anderson, state_weights(&net)));
+    // a start from rest is far from the cycle: its pair would spoil the first mixes
+    let from_rest = p.initial.is_none();
+    // this cycle starts where the cycle before ended (or is the first)
+    let mut plain = true;
+    let mut fallbacks = 0usize;
+    // the end of the cycle before, the start of a plain cycle
+    let mut last_end: Option<Vec<(Vec<f64>, Vec<f64>)>> = None;
     loop {
         cycle += 1;
         let t0 = Instant::now();
-        let tr = simulate_network(&p, every).map_err(|e| Tg1dError::InCycle {
-            cycle,
-            source: Box::new(e),
-        })?;
+        let tr = match simulate_network(&p, every) {
+            Ok(tr) => tr,
+            Err(_) if !plain && last_end.is_some() => {
+                // Anderson's start did not run: this cycle again from the end of the one before
+                fallbacks += 1;
+                if let Some(a) = &mut acc {
+                    a.keep_last();
+                }
+                p.initial = last_end.clone();
+                plain = true;
+                cycle -= 1;
+                continue;
+            }
+            Err(e) => {
+                return Err(Tg1dError::InCycle {
+                    cycle,
+                    source: Box::new(e),
+                })
+            }
+        };
         let pressures: Vec<Vec<f64>> = (0..nv)
             .map(|v| net.vessel(v).pressure_rows(&tr.area[v]))
             .collect::<Result<_>>()
@@ -377,10 +440,28 @@ pub fn run_network_to_periodic_with(
                 dp_rms_mid: f64::NAN,
                 rel,
                 ratio: 0.0,
+                accelerated: !plain,
             };
-            if let Some(pp) = &prev_p {
+            let mid = n / 2;
+            if !plain {
+                // from the cycle's start to its end
+                let start = vessel.pressure(&a0);
+                let end = &pressures[v][k * n..(k + 1) * n];
+                let (mut best, mut at) = (-1.0f64, 0usize);
+                for i in 0..n {
+                    let d = (end[i] - start[i]).abs();
+                    if d > best {
+                        best = d;
+                        at = i;
+                    }
+                }
+                ch.dp_max = best;
+                ch.dp_node = at;
+                ch.dp_z = vessel.mesh.z()[at];
+                ch.dp_t = tr.t[k];
+                ch.dp_rms_mid = (end[mid] - start[mid]).abs();
+            } else if let Some(pp) = &prev_p {
                 let (cur, old) = (&pressures[v], &pp[v]);
-                let mid = n / 2;
                 let (mut best, mut at, mut s2) = (-1.0f64, 0usize, 0.0f64);
                 for r in 0..=k {
                     for i in 0..n {
@@ -400,7 +481,7 @@ pub fn run_network_to_periodic_with(
                 ch.dp_rms_mid = (s2 / (k + 1) as f64).sqrt();
             }
             ch.ratio = ratio_of(&ch, opts);
-            if !(ch.ratio < 1.0) {
+            if !(ch.ratio < 1.0) || !plain {
                 all_pass = false;
             }
             if ch.ratio > worst.1 || v == 0 {
@@ -427,6 +508,7 @@ pub fn run_network_to_periodic_with(
             rel: rel_all,
             ratio: worst.1,
             converged: all_pass,
+            accelerated: !plain,
             seconds: secs,
             elapsed: t_start.elapsed().as_secs_f64(),
         };
@@ -458,6 +540,7 @@ pub fn run_network_to_periodic_with(
                     .map(|(v, h)| vessel_report(net.name(v), h))
                     .collect(),
                 options: *opts,
+                fallbacks,
             };
             if opts.require_converged && status == PeriodicStatus::MaxCycles {
                 return Err(report.not_periodic());
@@ -468,9 +551,80 @@ pub fn run_network_to_periodic_with(
                 problem: p,
             });
         }
-        p.initial = Some(final_states(&tr));
+        let end = final_states(&tr);
+        let mut next = None;
+        if let Some(a) = &mut acc {
+            if !(cycle == 1 && from_rest) {
+                let x: Vec<(Vec<f64>, Vec<f64>)> = (0..nv).map(|v| p.initial_state(v)).collect();
+                let (x, y) = (flatten(&x), flatten(&end));
+                let f = y.iter().zip(&x).map(|(y, x)| y - x).collect();
+                a.push(x, f);
+                // a mix that did not decrease the residual: the history again from this cycle
+                if !plain && a.previous_norm().is_some_and(|prev| !(a.last_norm() < prev)) {
+                    a.keep_last();
+                }
+                // near the tolerance after a mix: the next cycle continues this one, to compare
+                let compare = !plain && worst.1 < 0.5;
+                if a.len() >= 2 && !compare {
+                    let st = unflatten(&a.next(), &tr.n_nodes);
+                    let is_state = st.iter().all(|(ar, qr)| {
+                        ar.iter().all(|x| x.is_finite() && *x > 0.0)
+                            && qr.iter().all(|x| x.is_finite())
+                    });
+                    if is_state {
+                        next = Some(st);
+                    } else {
+                        fallbacks += 1;
+                        a.keep_last();
+                    }
+                }
+            }
+        }
+        plain = next.is_none();
+        p.initial = Some(next.unwrap_or_else(|| end.clone()));
+        last_end = Some(end);
         prev_p = Some(pressures);
     }
+}
+
+/// The weights of Anderson's least squares (one unit, dyn/cm², for every component of the
+/// network's state, vessel by vessel, areas then fluxes): `psi'(A0)` for an area, `rho c0 / A0
+/// = sqrt(rho psi'(A0) / A0)` for a flux (the pressure of a simple wave carrying it).
+fn state_weights(net: &crate::network::Network) -> Vec<f64> {
+    let mut w = Vec::new();
+    for v in 0..net.len() {
+        let ve = net.vessel(v);
+        let s: Vec<f64> = (0..ve.a0.len())
+            .map(|i| ve.beta0[i] * ve.beta1 / ve.a0[i])
+            .collect();
+        w.extend_from_slice(&s);
+        w.extend((0..ve.a0.len()).map(|i| (ve.rho * s[i] / ve.a0[i]).sqrt()));
+    }
+    w
+}
+
+/// Every vessel's (area, flux) in one vector: vessel by vessel, areas then fluxes.
+fn flatten(st: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(st.iter().map(|(a, q)| a.len() + q.len()).sum());
+    for (a, q) in st {
+        out.extend_from_slice(a);
+        out.extend_from_slice(q);
+    }
+    out
+}
+
+/// The inverse of [`flatten`] for vessels of `n_nodes` nodes.
+fn unflatten(x: &[f64], n_nodes: &[usize]) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let mut at = 0;
+    n_nodes
+        .iter()
+        .map(|&n| {
+            let a = x[at..at + n].to_vec();
+            let q = x[at + n..at + 2 * n].to_vec();
+            at += 2 * n;
+            (a, q)
+        })
+        .collect()
 }
 
 /// The last kept state of every vessel of a trajectory.
