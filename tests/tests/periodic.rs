@@ -781,3 +781,111 @@ fn anderson_reaches_the_same_periodic_state_in_fewer_cycles() {
     let e = run_network_to_periodic(&p, &o(21)).unwrap_err();
     says(e, &["anderson", "at most 20"]);
 }
+
+// ---------------------------------------------------------------------------------------------
+// the gradient through the periodic state (docs/model.md §9)
+
+use tg1d_core::adjoint::periodic::{gradient_network_periodic, PeriodicGradientOptions};
+use tg1d_core::adjoint::{gradient_network, misfit_network};
+use tg1d_core::params::{NetParam, NetParamSet};
+use tg1d_tests::builders::net_obs;
+use tg1d_tests::perturb::refs;
+
+/// One cycle from the periodic state of `p`'s parameters, near round-off (start-state change
+/// below 1e-11 relative; the iteration stalls at about 1e-12).
+fn periodic_cycle(p: &NetProblem) -> NetProblem {
+    let run = run_network_to_periodic(
+        p,
+        &PeriodicOptions {
+            tol_mmhg: None,
+            rtol: Some(1e-11),
+            max_cycles: 300,
+            every: Some(8000),
+            anderson: 5,
+            ..PeriodicOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(run.report.converged(), "{}", run.report.message());
+    run.next_problem()
+}
+
+/// `J(theta)` of one cycle from the periodic state of theta, differentiated through that state
+/// (implicit function theorem, Anderson-mixed adjoint sweeps) against fourth-order central
+/// differences of the same function, each difference point with its own periodic state; the
+/// one-cycle gradient (the start state held fixed) is measurably wrong, which is why the
+/// periodic one exists; plain sweeps converge to the same gradient, in more sweeps.
+#[test]
+fn the_gradient_through_the_periodic_state_matches_central_differences() {
+    let base = bifurcation().with_n_steps(8000).unwrap();
+    let net = base.network().clone();
+    let named = |n: &str| NetParam::parse(&net, n).unwrap();
+    let set = NetParamSet::new(
+        &base,
+        &[
+            named("c1.r2"),
+            named("c2.c"),
+            NetParam::factor(&net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
+        ],
+    )
+    .unwrap();
+    let p = periodic_cycle(&base);
+    let obs = net_obs(&p);
+    let o = refs(&obs);
+    let x0 = set.get(&p).unwrap();
+    let opts = PeriodicGradientOptions {
+        rtol: 1e-12,
+        ..PeriodicGradientOptions::default()
+    };
+    let pg = gradient_network_periodic(&p, &o, None, None, &opts).unwrap();
+    assert!(pg.converged, "residuals {:?}", pg.residuals);
+    let g = set.pullback(&p, &pg.grads).unwrap();
+    let (_, g1, _) = gradient_network(&p, &o, None).unwrap();
+    let g_one = set.pullback(&p, &g1).unwrap();
+    let jp = |x: &[f64]| {
+        let q = periodic_cycle(&set.apply(&p, x).unwrap());
+        misfit_network(&q, &o).unwrap().j
+    };
+    let mut one_cycle_worst = 0.0f64;
+    for j in 0..x0.len() {
+        let h = 1e-3 * x0[j].abs();
+        let at = |s: f64| {
+            let mut x = x0.clone();
+            x[j] += s * h;
+            jp(&x)
+        };
+        let fd = (8.0 * (at(1.0) - at(-1.0)) - (at(2.0) - at(-2.0))) / (12.0 * h);
+        let rel = (g[j] - fd).abs() / fd.abs();
+        let rel1 = (g_one[j] - fd).abs() / fd.abs();
+        println!(
+            "theta[{j}]: periodic {:+.9e}, central differences {fd:+.9e} (rel {rel:.1e}); one cycle {:+.6e} (rel {rel1:.1e})",
+            g[j], g_one[j]
+        );
+        assert!(rel <= 1e-6, "theta[{j}]: {} against {fd}", g[j]);
+        one_cycle_worst = one_cycle_worst.max(rel1);
+    }
+    assert!(
+        one_cycle_worst > 1e-2,
+        "the start state's dependence changes the gradient by {one_cycle_worst:.1e} only"
+    );
+    // plain sweeps: the same gradient, in more sweeps
+    let plain = gradient_network_periodic(
+        &p,
+        &o,
+        None,
+        None,
+        &PeriodicGradientOptions {
+            anderson: 0,
+            max_sweeps: 300,
+            ..opts
+        },
+    )
+    .unwrap();
+    assert!(plain.converged);
+    let gp = set.pullback(&p, &plain.grads).unwrap();
+    for j in 0..x0.len() {
+        assert!((gp[j] - g[j]).abs() <= 1e-9 * g[j].abs(), "theta[{j}]");
+    }
+    println!("sweeps: Anderson {}, plain {}", pg.sweeps, plain.sweeps);
+    assert!(2 * pg.sweeps <= plain.sweeps, "{} against {}", pg.sweeps, plain.sweeps);
+}

@@ -74,6 +74,9 @@ pub struct GradientRun {
     /// per vessel: compute its `beta1` adjoint (a logarithm per node and step); see
     /// [`GradientRun::beta1_wanted`]
     beta1: Vec<bool>,
+    /// an adjoint added to that of the final state `U^{Nt}` (the bar layout's), see
+    /// [`GradientRun::set_terminal_adjoint`]
+    terminal: Option<Vec<f64>>,
 }
 
 /// Ask the processor to bring `v` into L2 (no effect on results; nothing on other
@@ -207,6 +210,7 @@ impl GradientRun {
             misfit: None,
             meshes,
             beta1: vec![true; setup.n_vessels()],
+            terminal: None,
             shapes,
             setup,
             ops,
@@ -381,6 +385,46 @@ impl GradientRun {
             .collect()
     }
 
+    /// Differentiate `J + <mu, U^{Nt}>` instead of `J`: `mu` (per vessel in the network's order,
+    /// the weights of its final areas and fluxes) is added to the adjoint of the final state
+    /// before the backward sweep (None: J alone). The sweep then gives, in the initial-state
+    /// entries, `dJ/dU^0 + (dU^{Nt}/dU^0)^T mu`, and in the others `dJ/dtheta + (dU^{Nt}/dtheta)^T
+    /// mu`: the transposed cycle map of the periodic gradient ([`super::periodic`]).
+    pub fn set_terminal_adjoint(&mut self, mu: Option<&[(Vec<f64>, Vec<f64>)]>) -> Result<()> {
+        let Some(mu) = mu else {
+            self.terminal = None;
+            return Ok(());
+        };
+        let nv = self.setup.n_vessels();
+        if mu.len() != nv {
+            return Err(Tg1dError::input(
+                "terminal adjoint",
+                format!("has {} vessels, the network {nv}", mu.len()),
+            ));
+        }
+        let bl = BarLayout::new(&self.setup);
+        let mut bar = vec![0.0; bl.len];
+        for (v, (ma, mq)) in mu.iter().enumerate() {
+            let (ab, qb) = bl.parts_mut(v, &mut bar);
+            if ma.len() != ab.len() || mq.len() != qb.len() {
+                return Err(Tg1dError::input(
+                    "terminal adjoint",
+                    format!(
+                        "of vessel '{}' has {} and {} values, the vessel {} nodes",
+                        self.setup.names[v],
+                        ma.len(),
+                        mq.len(),
+                        ab.len()
+                    ),
+                ));
+            }
+            ab.copy_from_slice(ma);
+            qb.copy_from_slice(mq);
+        }
+        self.terminal = Some(bar);
+        Ok(())
+    }
+
     /// The backward sweep (after [`GradientRun::forward`]): dJ with respect to every input of
     /// the first (for a single-vessel problem: the only) vessel.
     pub fn backward(&mut self) -> Result<InputVector> {
@@ -440,6 +484,9 @@ impl GradientRun {
             .collect();
         let mut bar_next = AVec::zeros(bl.len);
         let mut bar = AVec::zeros(bl.len);
+        if let Some(t) = &self.terminal {
+            bar_next.copy_from_slice(t);
+        }
         for (v, op) in &self.ops {
             let (ab, qb) = bl.parts_mut(*v, &mut bar_next);
             let a_final = if op.has_pressure() {

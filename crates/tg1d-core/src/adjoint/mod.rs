@@ -10,6 +10,7 @@
 
 mod driver;
 mod kernel;
+pub mod periodic;
 mod step;
 mod tangent;
 

@@ -590,7 +590,7 @@ pub fn run_network_to_periodic_with(
 /// The weights of Anderson's least squares (one unit, dyn/cm², for every component of the
 /// network's state, vessel by vessel, areas then fluxes): `psi'(A0)` for an area, `rho c0 / A0
 /// = sqrt(rho psi'(A0) / A0)` for a flux (the pressure of a simple wave carrying it).
-fn state_weights(net: &crate::network::Network) -> Vec<f64> {
+pub(crate) fn state_weights(net: &crate::network::Network) -> Vec<f64> {
     let mut w = Vec::new();
     for v in 0..net.len() {
         let ve = net.vessel(v);
@@ -604,7 +604,7 @@ fn state_weights(net: &crate::network::Network) -> Vec<f64> {
 }
 
 /// Every vessel's (area, flux) in one vector: vessel by vessel, areas then fluxes.
-fn flatten(st: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
+pub(crate) fn flatten(st: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
     let mut out = Vec::with_capacity(st.iter().map(|(a, q)| a.len() + q.len()).sum());
     for (a, q) in st {
         out.extend_from_slice(a);
@@ -614,7 +614,7 @@ fn flatten(st: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
 }
 
 /// The inverse of [`flatten`] for vessels of `n_nodes` nodes.
-fn unflatten(x: &[f64], n_nodes: &[usize]) -> Vec<(Vec<f64>, Vec<f64>)> {
+pub(crate) fn unflatten(x: &[f64], n_nodes: &[usize]) -> Vec<(Vec<f64>, Vec<f64>)> {
     let mut at = 0;
     n_nodes
         .iter()

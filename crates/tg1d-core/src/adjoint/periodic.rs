@@ -1,0 +1,161 @@
+//! The gradient through the periodic state (docs/model.md §9, "The gradient through the
+//! periodic state"). The misfit `J(x, theta)` of one cycle from the start state `x`, at the
+//! periodic state `x*(theta) = Phi(x*(theta), theta)` of the cycle map `Phi`, has the total
+//! derivative (implicit function theorem)
+//!
+//! ```text
+//! dJ/dtheta = J_theta + Phi_theta^T mu,   mu = J_x + Phi_x^T mu
+//! ```
+//!
+//! One backward sweep of the cycle with the misfit and the terminal adjoint `mu` (the adjoint
+//! of the final state, [`GradientRun::set_terminal_adjoint`]) gives both sides at once: in its
+//! initial-state entries `F(mu) = J_x + Phi_x^T mu`, in the others `J_theta + Phi_theta^T mu`. The
+//! fixed point `mu = F(mu)` is linear with the contraction of the forward cycles (its transpose):
+//! sweeps from `mu = 0` (the one-cycle gradient) mixed by Anderson ([`crate::forward::anderson`],
+//! the dual weights of the periodic driver's) until `|| F(mu) - mu || <= rtol || F(mu) ||`. The
+//! sweep from `mu = 0` is the plain gradient of the cycle; `k` sweeps without mixing are the
+//! gradient through `k` cycles from the periodic state.
+
+use super::driver::GradientRun;
+use super::InputVector;
+use crate::error::{Result, Tg1dError};
+use crate::forward::anderson::{weighted_norm, Anderson};
+use crate::forward::periodic::{flatten, state_weights, unflatten};
+use crate::network::NetProblem;
+use crate::observe::{Misfit, Observations};
+use serde::{Deserialize, Serialize};
+
+/// Options of [`gradient_network_periodic`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PeriodicGradientOptions {
+    /// stop when `|| F(mu) - mu || <= rtol || F(mu) ||` (dual weights)
+    pub rtol: f64,
+    /// at most this many backward sweeps (each a forward and a backward run of one cycle)
+    pub max_sweeps: usize,
+    /// Anderson's memory (0: plain sweeps, the gradient through as many cycles)
+    pub anderson: usize,
+}
+
+impl Default for PeriodicGradientOptions {
+    fn default() -> Self {
+        PeriodicGradientOptions {
+            rtol: 1e-8,
+            max_sweeps: 30,
+            anderson: 5,
+        }
+    }
+}
+
+impl PeriodicGradientOptions {
+    /// Check the options.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.rtol > 0.0 && self.rtol < 1.0) {
+            return Err(Tg1dError::input(
+                "rtol",
+                format!("must be in (0, 1) (got {}); 1e-8 is the default", self.rtol),
+            ));
+        }
+        if self.max_sweeps < 1 {
+            return Err(Tg1dError::input("max_sweeps", "must be at least 1"));
+        }
+        if self.anderson > crate::forward::periodic::MAX_ANDERSON {
+            return Err(Tg1dError::input(
+                "anderson",
+                format!(
+                    "must be at most {} differences (got {})",
+                    crate::forward::periodic::MAX_ANDERSON,
+                    self.anderson
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of [`gradient_network_periodic`].
+#[derive(Clone, Debug)]
+pub struct PeriodicGradient {
+    /// J of the cycle
+    pub misfit: Misfit,
+    /// dJ/d(every input of every vessel) through the periodic state; the initial-state entries
+    /// are zero (the start state is not an input: it follows from the others)
+    pub grads: Vec<InputVector>,
+    /// the adjoint of the start state `mu` of the last sweep, per vessel (area, flux)
+    pub mu: Vec<(Vec<f64>, Vec<f64>)>,
+    /// backward sweeps run
+    pub sweeps: usize,
+    /// per sweep, `|| F(mu) - mu || / || F(mu) ||`
+    pub residuals: Vec<f64>,
+    /// the last residual is below `rtol`
+    pub converged: bool,
+}
+
+/// The gradient of the misfit of one cycle of `problem` through its periodic state (see the
+/// module docs). `problem` is one cycle from the periodic state of its own parameters (from
+/// [`crate::forward::periodic::run_network_to_periodic`]: `run.next_problem()`); the gradient
+/// is exact to the extent that its start state is periodic. `beta1`: the vessels whose `beta1`
+/// adjoint is wanted (None: every one).
+pub fn gradient_network_periodic(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    budget: Option<usize>,
+    beta1: Option<&[bool]>,
+    opts: &PeriodicGradientOptions,
+) -> Result<PeriodicGradient> {
+    opts.validate()?;
+    let net = problem.network();
+    let n_nodes: Vec<usize> = (0..net.len()).map(|v| net.vessel(v).mesh.n_nodes()).collect();
+    let w: Vec<f64> = state_weights(net).iter().map(|w| 1.0 / w).collect();
+    let mut acc = Anderson::new(opts.anderson.max(1), w.clone());
+    let mut mu = vec![0.0; w.len()];
+    let mut residuals = Vec::new();
+    let mut sweep = 0;
+    loop {
+        sweep += 1;
+        let mut run = GradientRun::new_network(problem, obs, budget)?;
+        if let Some(b) = beta1 {
+            run.beta1_wanted(b)?;
+        }
+        if sweep > 1 {
+            run.set_terminal_adjoint(Some(&unflatten(&mu, &n_nodes)))?;
+        }
+        let misfit = run.forward()?;
+        let mut grads = run.backward_network()?;
+        let f: Vec<f64> = flatten(
+            &grads
+                .iter()
+                .map(|g| (g.initial_area.clone(), g.initial_flux.clone()))
+                .collect::<Vec<_>>(),
+        );
+        let d: Vec<f64> = f.iter().zip(&mu).map(|(f, m)| f - m).collect();
+        let nf = weighted_norm(&w, &f);
+        let res = if nf > 0.0 {
+            weighted_norm(&w, &d) / nf
+        } else {
+            0.0
+        };
+        residuals.push(res);
+        let converged = res <= opts.rtol;
+        if converged || sweep >= opts.max_sweeps {
+            for g in grads.iter_mut() {
+                g.initial_area.iter_mut().for_each(|x| *x = 0.0);
+                g.initial_flux.iter_mut().for_each(|x| *x = 0.0);
+            }
+            return Ok(PeriodicGradient {
+                misfit,
+                grads,
+                mu: unflatten(&mu, &n_nodes),
+                sweeps: sweep,
+                residuals,
+                converged,
+            });
+        }
+        if opts.anderson == 0 {
+            mu = f;
+        } else {
+            acc.push(std::mem::take(&mut mu), d);
+            mu = acc.next();
+        }
+    }
+}
