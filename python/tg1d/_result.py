@@ -17,7 +17,7 @@ __all__ = ["EstimateResult", "estimate", "estimate_batch", "load_result", "DEFAU
 
 #: keyword-only options of :func:`estimate`
 OPTIONS = ("gtol", "ftol", "maxcor", "maxls", "global_search", "regularization", "memory_budget",
-           "restart_every", "log_scale", "method")
+           "restart_every", "log_scale", "method", "periodic", "periodic_rtol")
 
 _FORMAT = "tg1d-estimate-result"
 _FORMAT_VERSION = 1
@@ -276,6 +276,8 @@ def estimate(
     restart_every: Optional[int] = DEFAULT,
     log_scale: Optional[bool] = DEFAULT,
     method: Optional[str] = DEFAULT,
+    periodic: Optional[bool] = DEFAULT,
+    periodic_rtol: Optional[float] = DEFAULT,
     progress: bool = False,
     scan_progress: Optional[bool] = None,
     **unknown: Any,
@@ -353,7 +355,19 @@ def estimate(
         and a wide spread of curvatures (noise-free twins) it needs far fewer iterations. It
         uses ``max_iter``, ``gtol``, ``ftol``, ``maxls`` (trials per iteration) and
         ``log_scale``; ``njev`` counts its tangent runs and its adjoint gradients (one per
-        accepted point); ``restart_every`` is refused
+        accepted point); ``restart_every`` and ``periodic`` are refused
+    periodic : bool, default False (networks, L-BFGS)
+        data of the periodic state: the problem is one cycle (``n_steps = T / dt``) and every
+        run is that cycle from the periodic state of its own parameters (the Anderson-accelerated
+        driver of ``Problem.periodic``, each search from the state found last), its gradient
+        through that state (implicit function theorem: adjoint sweeps of the cycle to the fixed
+        point of the start state's adjoint; docs/model.md §9, "Estimation on the periodic
+        state"). Exact where the one-cycle gradient of a restart is not, at the price of a few
+        cycles per run and a few gradients per gradient: the result's ``periodic_cycles`` and
+        ``periodic_sweeps`` count them. ``restart_every`` is refused with it
+    periodic_rtol : float, default 1e-8
+        with ``periodic``: the relative tolerance of each periodic state (the start state's
+        change over a cycle) and of the adjoint's fixed point
     progress : bool, default False
         print one line per iteration on ``sys.stderr`` (iteration, objective, projected-gradient
         norm, forward runs so far), and one when the global scan ends (its points, how many
@@ -387,7 +401,8 @@ def estimate(
 
     options = _given(gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls, global_search=global_search,
                      regularization=regularization, memory_budget=memory_budget,
-                     restart_every=restart_every, log_scale=log_scale, method=method)
+                     restart_every=restart_every, log_scale=log_scale, method=method,
+                     periodic=periodic, periodic_rtol=periodic_rtol)
     if scan_progress is None:
         scan_progress = bool(progress)
     elif not isinstance(scan_progress, (bool, np.bool_)):
@@ -444,6 +459,8 @@ def estimate_batch(
     restart_every: Optional[int] = DEFAULT,
     log_scale: Optional[bool] = DEFAULT,
     method: Optional[str] = DEFAULT,
+    periodic: Optional[bool] = DEFAULT,
+    periodic_rtol: Optional[float] = DEFAULT,
     **unknown: Any,
 ) -> List[Any]:
     """Run many independent estimations in parallel on all cores (the GIL released).
@@ -476,7 +493,8 @@ def estimate_batch(
         packed.append((p, o, _plain(params), _plain(x0)))
     options = _given(max_iter=max_iter, gtol=gtol, ftol=ftol, maxcor=maxcor, maxls=maxls,
                      global_search=global_search, regularization=regularization, memory_budget=memory_budget,
-                     restart_every=restart_every, log_scale=log_scale, method=method)
+                     restart_every=restart_every, log_scale=log_scale, method=method,
+                     periodic=periodic, periodic_rtol=periodic_rtol)
     if not isinstance(progress, (bool, np.bool_)):
         raise _tg1d.InputTypeError(
             f"invalid input `progress`: must be True or False; got a {type(progress).__name__}")

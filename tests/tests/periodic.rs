@@ -889,3 +889,108 @@ fn the_gradient_through_the_periodic_state_matches_central_differences() {
     println!("sweeps: Anderson {}, plain {}", pg.sweeps, plain.sweeps);
     assert!(2 * pg.sweeps <= plain.sweeps, "{} against {}", pg.sweeps, plain.sweeps);
 }
+
+/// Estimation on the periodic state (`EstimateOptions::periodic`): a twin whose data are a cycle
+/// of the truth's periodic state (flux at five sites of every vessel, noise-free) comes back to
+/// 1e-6 from a start 20–40 % off, every run from the periodic state of its own parameters, with
+/// the gradient through it; the counts are reported; the misuses are refused by name.
+#[test]
+fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
+    use tg1d_core::optim::{estimate_network, EstimateOptions, Method, NetBounds};
+    use tg1d_tests::builders::flux_data;
+    let base = bifurcation().with_n_steps(8000).unwrap();
+    let net = base.network().clone();
+    let named = |n: &str| NetParam::parse(&net, n).unwrap();
+    let params = vec![
+        named("c1.r2"),
+        named("c2.c"),
+        NetParam::factor(&net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
+    ];
+    let set = NetParamSet::new(&base, &params).unwrap();
+    let truth_x = set.get(&base).unwrap();
+    let truth = periodic_cycle(&base);
+    let data = flux_data(&truth, &net_obs(&truth));
+    let o = refs(&data);
+    let start: Vec<f64> = truth_x
+        .iter()
+        .zip([1.3, 0.7, 1.2])
+        .map(|(x, f)| x * f)
+        .collect();
+    let bounds: Vec<NetBounds> = params
+        .iter()
+        .zip(&truth_x)
+        .map(|(q, x)| NetBounds {
+            param: q.clone(),
+            lo: vec![0.3 * x],
+            hi: vec![3.0 * x],
+        })
+        .collect();
+    // the estimation starts from rest at the start's parameters
+    let p0 = set.apply(&base, &start).unwrap();
+    let opts = EstimateOptions {
+        periodic: true,
+        log_scale: true,
+        ..EstimateOptions::default()
+    };
+    let res = estimate_network(&p0, &o, &bounds, None, &opts, None).unwrap();
+    // (the factor multiplies the start problem's stiffness: the truth is 1 / 1.2 of it)
+    let truth_x = [truth_x[0], truth_x[1], 1.0 / 1.2];
+    println!(
+        "periodic twin: x/truth - 1 = {:?}, J {:.2e} -> {:.2e}, {} iterations, {} runs, {} gradients, {} cycles, {} sweeps, {}",
+        res.x.iter().zip(&truth_x).map(|(x, t)| x / t - 1.0).collect::<Vec<_>>(),
+        res.history[0],
+        res.fun,
+        res.nit,
+        res.nfev,
+        res.njev,
+        res.periodic_cycles,
+        res.periodic_sweeps,
+        res.message
+    );
+    assert!(res.success, "{}", res.message);
+    for (x, t) in res.x.iter().zip(&truth_x) {
+        assert!((x / t - 1.0).abs() < 1e-6, "{:?} against {truth_x:?}", res.x);
+    }
+    assert!(res.periodic_cycles >= res.nfev && res.periodic_sweeps >= res.njev);
+    // the problem returned is the cycle from the estimate's periodic state
+    let back = periodic_cycle(&res.problem);
+    let d = dp_max(
+        &back,
+        &simulate_network(&back, 100).unwrap(),
+        &simulate_network(&res.problem, 100).unwrap(),
+    );
+    assert!(d.iter().all(|d| *d < 1e-4 * MMHG), "{d:?}");
+    // misuses
+    let say = |opt: EstimateOptions, words: &[&str]| {
+        says(
+            estimate_network(&p0, &o, &bounds, None, &opt, None).unwrap_err(),
+            words,
+        )
+    };
+    say(
+        EstimateOptions {
+            restart_every: 2,
+            ..opts.clone()
+        },
+        &["restart_every", "periodic"],
+    );
+    say(
+        EstimateOptions {
+            method: Method::GaussNewton,
+            ..opts.clone()
+        },
+        &["periodic", "lbfgs"],
+    );
+    say(
+        EstimateOptions {
+            periodic_rtol: 0.5,
+            ..opts.clone()
+        },
+        &["periodic_rtol"],
+    );
+    let long = set.apply(&bifurcation(), &start).unwrap();
+    says(
+        estimate_network(&long, &o, &bounds, None, &opts, None).unwrap_err(),
+        &["n_steps", "8000"],
+    );
+}

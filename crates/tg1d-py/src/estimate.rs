@@ -213,7 +213,7 @@ pub(crate) fn start_of(
 }
 
 /// The options `estimate` and `estimate_batch` take besides their arguments.
-pub(crate) const OPTIONS: [&str; 11] = [
+pub(crate) const OPTIONS: [&str; 13] = [
     "max_iter",
     "gtol",
     "ftol",
@@ -225,6 +225,8 @@ pub(crate) const OPTIONS: [&str; 11] = [
     "restart_every",
     "log_scale",
     "method",
+    "periodic",
+    "periodic_rtol",
 ];
 
 /// The memory budget an estimation uses.
@@ -281,6 +283,10 @@ pub(crate) fn options_of(
             "memory_budget" => budget = Budget::Given(opt_count(v, "memory_budget")?),
             "restart_every" => opts.restart_every = opt_count(v, "restart_every")?.unwrap_or(0),
             "log_scale" => opts.log_scale = flag_or(v, "log_scale", false)?,
+            "periodic" => opts.periodic = flag_or(v, "periodic", false)?,
+            "periodic_rtol" => {
+                opts.periodic_rtol = opt_float(v, "periodic_rtol")?.unwrap_or(opts.periodic_rtol)
+            }
             "method" => {
                 if let Some(v) = v.filter(|v| !v.is_none()) {
                     let name: String = v.extract().map_err(|_| {

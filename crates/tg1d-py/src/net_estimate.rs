@@ -146,6 +146,8 @@ pub(crate) fn net_result_dict<'py>(
     out.set_item("njev", r.njev)?;
     out.set_item("n_scan", 0)?;
     out.set_item("restarts", r.restarts)?;
+    out.set_item("periodic_cycles", r.periodic_cycles)?;
+    out.set_item("periodic_sweeps", r.periodic_sweeps)?;
     out.set_item("x_start", arr1(py, x_start))?;
     out.set_item("success", r.success)?;
     out.set_item("status", r.status)?;

@@ -104,24 +104,37 @@ pub fn gradient_network_periodic(
     opts: &PeriodicGradientOptions,
 ) -> Result<PeriodicGradient> {
     opts.validate()?;
+    let mut run = GradientRun::new_network(problem, obs, budget)?;
+    if let Some(b) = beta1 {
+        run.beta1_wanted(b)?;
+    }
+    let misfit = run.forward()?;
+    let grads = run.backward_network()?;
+    gradient_network_periodic_from(problem, obs, budget, beta1, opts, misfit, grads)
+}
+
+/// [`gradient_network_periodic`] from its first sweep, the plain gradient of the cycle
+/// (`misfit`, `grads`: a [`GradientRun`]'s forward and backward sweeps of `problem`, the run an
+/// optimizer already made for J).
+pub fn gradient_network_periodic_from(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    budget: Option<usize>,
+    beta1: Option<&[bool]>,
+    opts: &PeriodicGradientOptions,
+    misfit: Misfit,
+    first: Vec<InputVector>,
+) -> Result<PeriodicGradient> {
+    opts.validate()?;
     let net = problem.network();
     let n_nodes: Vec<usize> = (0..net.len()).map(|v| net.vessel(v).mesh.n_nodes()).collect();
     let w: Vec<f64> = state_weights(net).iter().map(|w| 1.0 / w).collect();
     let mut acc = Anderson::new(opts.anderson.max(1), w.clone());
     let mut mu = vec![0.0; w.len()];
     let mut residuals = Vec::new();
-    let mut sweep = 0;
+    let mut grads = first;
+    let mut sweep = 1;
     loop {
-        sweep += 1;
-        let mut run = GradientRun::new_network(problem, obs, budget)?;
-        if let Some(b) = beta1 {
-            run.beta1_wanted(b)?;
-        }
-        if sweep > 1 {
-            run.set_terminal_adjoint(Some(&unflatten(&mu, &n_nodes)))?;
-        }
-        let misfit = run.forward()?;
-        let mut grads = run.backward_network()?;
         let f: Vec<f64> = flatten(
             &grads
                 .iter()
@@ -157,5 +170,13 @@ pub fn gradient_network_periodic(
             acc.push(std::mem::take(&mut mu), d);
             mu = acc.next();
         }
+        sweep += 1;
+        let mut run = GradientRun::new_network(problem, obs, budget)?;
+        if let Some(b) = beta1 {
+            run.beta1_wanted(b)?;
+        }
+        run.set_terminal_adjoint(Some(&unflatten(&mu, &n_nodes)))?;
+        run.forward()?;
+        grads = run.backward_network()?;
     }
 }

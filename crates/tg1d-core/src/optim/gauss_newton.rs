@@ -187,6 +187,13 @@ pub(crate) fn estimate_network_gn(
             "is for the L-BFGS method; with method gauss_newton, which keeps no memory between iterations, restart between calls (Problem.periodic at the estimate, then estimate again) -- or set restart_every = 0",
         ));
     }
+    if opts.periodic {
+        return Err(Tg1dError::input(
+            "periodic",
+            "is for the L-BFGS method (its gradient goes through the periodic state; the Gauss-Newton \
+             Jacobian through it is not done) -- use method lbfgs, or set periodic = false",
+        ));
+    }
     let (set, lo, hi, x0) = layout(base, bounds, x0)?;
     let scaling = if opts.log_scale {
         Scaling::new_log(&lo, &hi, &x0)
@@ -343,6 +350,8 @@ pub(crate) fn estimate_network_gn(
         sizes: set.sizes.clone(),
         problem: set.apply(base, &theta)?,
         restarts: 0,
+        periodic_cycles: 0,
+        periodic_sweeps: 0,
         x: theta,
         fun: misfit.j,
         jac,

@@ -10,11 +10,16 @@
 //!
 //! Here only: the periodic restart (`EstimateOptions::restart_every`, docs/model.md §9,
 //! "Estimation from the periodic state"): every `k`-th gradient at an accepted point makes that
-//! run's end state the start of every later run, and the solver re-evaluates at its point.
+//! run's end state the start of every later run, and the solver re-evaluates at its point. And
+//! estimation on the periodic state (`EstimateOptions::periodic`, docs/model.md §9, "Estimation
+//! on the periodic state"): every run is the cycle from the periodic state of its own parameters,
+//! its gradient through that state ([`crate::adjoint::periodic`]).
 
 use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Method, Progress, Scaling};
 use super::projected_lbfgs::{ProjectedLbfgs, Termination};
+use crate::adjoint::periodic::{gradient_network_periodic_from, PeriodicGradientOptions};
 use crate::adjoint::{misfit_network, GradientRun, InputVector};
+use crate::forward::periodic::{cycle_of, run_network_to_periodic, PeriodicOptions};
 use crate::error::{Result, Tg1dError};
 use crate::network::NetProblem;
 use crate::observe::{Misfit, Observations};
@@ -78,6 +83,13 @@ pub struct NetEstimateResult {
     /// periodic restarts made (`EstimateOptions::restart_every`)
     #[serde(default)]
     pub restarts: u64,
+    /// with `EstimateOptions::periodic`: the cycles run to find the periodic states
+    #[serde(default)]
+    pub periodic_cycles: u64,
+    /// with `EstimateOptions::periodic`: the backward sweeps of the gradients through the
+    /// periodic state (each a forward and a backward run of the cycle)
+    #[serde(default)]
+    pub periodic_sweeps: u64,
 }
 
 /// A cached run: its point, the restart generation it started from, the problem, the run, J.
@@ -100,6 +112,72 @@ struct Restart {
     flag: Arc<AtomicBool>,
 }
 
+/// Estimation on the periodic state (`EstimateOptions::periodic`).
+struct Periodic {
+    /// the driver's options (relative criterion, Anderson)
+    driver: PeriodicOptions,
+    /// the adjoint's fixed point
+    adjoint: PeriodicGradientOptions,
+    /// the periodic state found last (the next search starts there)
+    last: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+    /// cycles run, backward sweeps made
+    cycles: u64,
+    sweeps: u64,
+}
+
+impl Periodic {
+    /// The periodic mode's checks: L-BFGS without restarts, a problem of one cycle.
+    fn new(base: &NetProblem, opts: &EstimateOptions) -> Result<Option<Periodic>> {
+        if !opts.periodic {
+            return Ok(None);
+        }
+        if opts.restart_every > 0 {
+            return Err(Tg1dError::input(
+                "restart_every",
+                "and periodic are two ways to the periodic state -- periodic (every run from the periodic \
+                 state of its own parameters, the gradient through it) replaces the restarts: set restart_every = 0",
+            ));
+        }
+        if !(opts.periodic_rtol > 0.0 && opts.periodic_rtol < 1e-2) {
+            return Err(Tg1dError::input(
+                "periodic_rtol",
+                format!(
+                    "must be in (0, 1e-2) (got {}); 1e-8 is the default",
+                    opts.periodic_rtol
+                ),
+            ));
+        }
+        let (_, spc) = cycle_of(base)?;
+        if base.n_steps() != spc {
+            return Err(Tg1dError::input(
+                "n_steps",
+                format!(
+                    "is {} but with periodic the problem is one cycle of {spc} steps (T / dt) from the periodic state -- \
+                     give n_steps = {spc} and data over that cycle",
+                    base.n_steps()
+                ),
+            ));
+        }
+        Ok(Some(Periodic {
+            driver: PeriodicOptions {
+                tol_mmhg: None,
+                rtol: Some(opts.periodic_rtol),
+                max_cycles: 200,
+                every: None,
+                require_converged: true,
+                anderson: 5,
+            },
+            adjoint: PeriodicGradientOptions {
+                rtol: opts.periodic_rtol,
+                ..PeriodicGradientOptions::default()
+            },
+            last: base.initial().map(|s| s.to_vec()),
+            cycles: 0,
+            sweeps: 0,
+        }))
+    }
+}
+
 struct NetObjective<'a> {
     base: &'a NetProblem,
     obs: &'a [(usize, &'a Observations)],
@@ -112,6 +190,7 @@ struct NetObjective<'a> {
     j_scale: f64,
     runs: Arc<AtomicU64>,
     restart: RefCell<Restart>,
+    periodic: Option<RefCell<Periodic>>,
 }
 
 impl NetObjective<'_> {
@@ -136,12 +215,28 @@ impl NetObjective<'_> {
         }
     }
 
+    /// The run's problem at `theta`: [`NetObjective::problem_at`], or with `periodic` the cycle
+    /// from the periodic state of theta (searched from the last one found).
+    fn run_problem_at(&self, theta: &[f64]) -> Result<NetProblem> {
+        let p = self.problem_at(theta)?;
+        let Some(per) = &self.periodic else {
+            return Ok(p);
+        };
+        let mut per = per.borrow_mut();
+        let p = p.with_initial(per.last.clone())?;
+        let run = run_network_to_periodic(&p, &per.driver)?;
+        per.cycles += run.report.cycles as u64;
+        let next = run.next_problem();
+        per.last = next.initial().map(|s| s.to_vec());
+        Ok(next)
+    }
+
     /// J at `y`, keeping the run for the gradient.
     fn raw(&self, y: &[f64]) -> Result<f64> {
         if let Some(m) = self.cached(y) {
             return Ok(m.j);
         }
-        let p = self.problem_at(&self.theta(y))?;
+        let p = self.run_problem_at(&self.theta(y))?;
         drop(self.cache.borrow_mut().take());
         self.runs.fetch_add(1, Ordering::Relaxed);
         let mut run = GradientRun::new_network(&p, self.obs, self.budget)?;
@@ -157,10 +252,26 @@ impl NetObjective<'_> {
             self.raw(y)?;
         }
         let mut c = self.cache.borrow_mut();
-        let (_, _, p, run, _) = c
+        let (_, _, p, run, m) = c
             .as_mut()
             .ok_or_else(|| Tg1dError::Estimation("internal: no cached run".into()))?;
-        let g: Vec<InputVector> = run.backward_network()?;
+        let mut g: Vec<InputVector> = run.backward_network()?;
+        if let Some(per) = &self.periodic {
+            let mut per = per.borrow_mut();
+            let beta1 = self.set.beta1_vessels(p.network.len());
+            let m = *m;
+            let pg = gradient_network_periodic_from(
+                p,
+                self.obs,
+                self.budget,
+                Some(&beta1),
+                &per.adjoint,
+                m,
+                g,
+            )?;
+            per.sweeps += pg.sweeps as u64;
+            g = pg.grads;
+        }
         let gt = self.set.pullback(p, &g)?;
         let chain = self.scaling.dtheta_dy(y);
         // a gradient is asked for at each accepted point: the restart counts them
@@ -330,6 +441,7 @@ pub fn estimate_network(
             every: opts.restart_every,
             ..Restart::default()
         }),
+        periodic: Periodic::new(base, opts)?.map(RefCell::new),
     };
     let refresh = obj.restart.borrow().flag.clone();
     let y0 = scaling.y(&x0);
@@ -389,15 +501,20 @@ pub fn estimate_network(
         .take_problem()
         .ok_or_else(|| Tg1dError::Estimation("internal: objective lost".into()))?;
     let theta = obj.theta(&y);
-    let problem = obj.problem_at(&theta)?;
     let restarts = obj.restart.borrow().generation;
-    let misfit = match obj.cached(&y) {
-        Some(m) => m,
-        None => {
+    let (problem, misfit) = match (obj.cached(&y), obj.cache.borrow().as_ref()) {
+        (Some(m), Some((_, _, p, _, _))) => (p.clone(), m),
+        _ => {
+            let problem = obj.run_problem_at(&theta)?;
             runs.fetch_add(1, Ordering::Relaxed);
-            misfit_network(&problem, obs)?
+            let m = misfit_network(&problem, obs)?;
+            (problem, m)
         }
     };
+    let (periodic_cycles, periodic_sweeps) = obj
+        .periodic
+        .as_ref()
+        .map_or((0, 0), |p| (p.borrow().cycles, p.borrow().sweeps));
     let jac: Vec<f64> = gy
         .iter()
         .zip(&scaling.dtheta_dy(&y))
@@ -412,6 +529,8 @@ pub fn estimate_network(
         sizes: set.sizes.clone(),
         problem,
         restarts,
+        periodic_cycles,
+        periodic_sweeps,
         x: theta,
         fun: misfit.j,
         jac,

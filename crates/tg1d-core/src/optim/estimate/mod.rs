@@ -86,6 +86,20 @@ pub struct EstimateOptions {
     /// [`crate::optim::gauss_newton`])
     #[serde(default)]
     pub method: Method,
+    /// networks only, L-BFGS: the problem is one cycle, and every run is that cycle from the
+    /// periodic state of its own parameters (found by the Anderson-accelerated driver, each
+    /// from the periodic state found last), its gradient through that state
+    /// ([`crate::adjoint::periodic`]; docs/model.md §9, "Estimation on the periodic state")
+    #[serde(default)]
+    pub periodic: bool,
+    /// with `periodic`: the relative tolerance of the periodic state (the driver's `rtol`) and of
+    /// the adjoint's fixed point
+    #[serde(default = "default_periodic_rtol")]
+    pub periodic_rtol: f64,
+}
+
+fn default_periodic_rtol() -> f64 {
+    1e-8
 }
 
 impl Method {
@@ -131,6 +145,8 @@ impl Default for EstimateOptions {
             restart_every: 0,
             log_scale: false,
             method: Method::Lbfgs,
+            periodic: false,
+            periodic_rtol: default_periodic_rtol(),
         }
     }
 }
@@ -976,6 +992,13 @@ pub fn estimate(
         return Err(Tg1dError::input(
             "restart_every",
             "the periodic restart is an option of network estimation -- make the problem a \
+             one-vessel network (Rust: Network::single; Python: a tg1d.Network of that one vessel) to use it",
+        ));
+    }
+    if opts.periodic {
+        return Err(Tg1dError::input(
+            "periodic",
+            "estimation on the periodic state is an option of network estimation -- make the problem a \
              one-vessel network (Rust: Network::single; Python: a tg1d.Network of that one vessel) to use it",
         ));
     }
