@@ -26,7 +26,9 @@ Usage:
 Parts: free (noise-free, tg1d.estimate), scipy (the same with scipy's L-BFGS-B and tg1d's
 gradient), ident (standard errors at the truth), noise (fits at each level and seed, from the
 truth), line (the periodic misfit along the start-truth segment), oracle (a diagnostic: one
-search from the truth's periodic state, no restarts), report (print the tables of the JSON).
+search from the truth's periodic state, no restarts), periodic (one tg1d.estimate call with
+periodic=True: every run from the periodic state of its own parameters, the gradient through
+it), report (print the tables of the JSON).
 
 Writes OUT/twin_adan56.json (merged with an existing one, part by part) and OUT/twin_adan56.png;
 docs/twin-adan56.md reports a run.
@@ -427,6 +429,39 @@ def main() -> int:
                 log(f"[gn_noise] {json.dumps({k: v for k, v in rec.items() if k not in ('theta', 'rel_error')})}")
                 doc["gn_noisy"].append(rec)
                 save()
+    if "periodic" in parts:
+        # one tg1d.estimate call with periodic=True (docs/model.md section 9, "Estimation on the
+        # periodic state"): every run the cycle from the periodic state of its own parameters,
+        # the gradient through that state; the data from the truth's periodic state to 1e-10
+        # (Anderson), the start from rest at theta0
+        pt = one_cycle(base, true, names, None).periodic(tol_mmhg=None, rtol=1e-10, anderson=5,
+                                                         max_cycles=200, require_converged=True)
+        obs_p, _, _ = make_data(pt.problem)
+        t1, c1 = time.perf_counter(), time.process_time()
+        hist = []
+
+        def cb_p(info):
+            x = np.array([float(info["params"][n]) for n in names])
+            hist.append([round(time.perf_counter() - t1, 1), float(info["fun"]), int(info["nfev"]),
+                         float(np.max(np.abs(x / true - 1)))])
+            log(f"[periodic] {hist[-1]}")
+            if time.perf_counter() - t1 > a.budget:
+                raise StopIteration
+
+        res = tg1d.estimate(one_cycle(base, theta0, names, None), obs_p,
+                            params={n: (x, y) for n, x, y in zip(names, lo, hi)},
+                            max_iter=MAX_ITER, periodic=True, log_scale=True,
+                            progress=True, callback=cb_p)
+        th = np.array([float(res.params[n]) for n in names])
+        doc["periodic"] = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+                                  "njev": int(res.njev), "termination": res.termination,
+                                  "J": float(res.fun), "periodic_cycles": int(res.periodic_cycles),
+                                  "periodic_sweeps": int(res.periodic_sweeps),
+                                  "truth_cycles": int(pt.cycles),
+                                  "seconds": round(time.perf_counter() - t1, 1),
+                                  "cpu_seconds": round(time.process_time() - c1, 1),
+                                  "history": hist})
+        save()
     if "gn2" in parts:
         # Gauss-Newton passes on runs of two cycles with the data on the second (the cycle
         # before the data damps the start state's lag), each pass from the periodic state at

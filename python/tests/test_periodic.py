@@ -295,3 +295,36 @@ def test_cli_periodic(tmp_path, capsys):
     assert (tmp_path / "cap" / "periodic_state.npz").exists()
     assert main(["run", str(model), "--periodic", "--cycles", "3", "--out", str(out)]) == 1
     assert "--max-cycles" in capsys.readouterr().err
+
+
+def test_estimation_on_the_periodic_state_recovers_a_resistance(tmp_path):
+    """``estimate(..., periodic=True)``: data of the truth's periodic cycle, a start 30 % off from
+    rest; every run from the periodic state of its own parameters, the gradient through it
+    (docs/model.md section 9); the counts, the result saved and loaded; misuses named."""
+    problem = bifurcation()
+    one = tg1d.Problem(problem.network, dt=problem.dt, n_steps=8000)
+    truth = one.periodic(tol_mmhg=None, rtol=1e-10, anderson=5, max_cycles=200)
+    assert truth.converged
+    sim = truth.simulation
+    obs = []
+    for name in sim.names:
+        s = sim[name]
+        i = s.z.size // 2
+        obs.append(tg1d.Observations(z=[s.z[i]], t=sim.t[1:], flux=s.flux[1:, i:i + 1], vessel=name))
+    r2 = float(one.get_param("c1.r2"))
+    start = one.with_params(**{"c1.r2": 1.3 * r2})
+    res = tg1d.estimate(start, obs, params={"c1.r2": (0.3 * r2, 3 * r2)}, periodic=True)
+    assert res.success, res.message
+    assert float(res.params["c1.r2"]) == pytest.approx(r2, rel=1e-6)
+    assert res.periodic_cycles >= res.nfev and res.periodic_sweeps >= res.njev
+    path = tmp_path / "fit.json"
+    res.save(path)
+    back = tg1d.load_result(path)
+    assert back.periodic_cycles == res.periodic_cycles and back.periodic_sweeps == res.periodic_sweeps
+    with pytest.raises(tg1d.InputError, match="restart_every.*periodic"):
+        tg1d.estimate(start, obs, params={"c1.r2": (0.3 * r2, 3 * r2)}, periodic=True, restart_every=1)
+    with pytest.raises(tg1d.InputError, match="n_steps.*8000"):
+        two = tg1d.Problem(problem.network, dt=problem.dt, n_steps=16000)
+        tg1d.estimate(two, obs, params={"c1.r2": (0.3 * r2, 3 * r2)}, periodic=True)
+    with pytest.raises(tg1d.InputError, match="periodic_rtol"):
+        tg1d.estimate(start, obs, params={"c1.r2": (0.3 * r2, 3 * r2)}, periodic=True, periodic_rtol=0.5)

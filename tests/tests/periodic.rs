@@ -717,6 +717,37 @@ fn the_periodic_restart_removes_the_bias_of_a_start_from_rest() {
     // one cycle per run: the coupled iteration of start and estimate is slower (8.0e-2 after
     // 100 iterations, 3.0e-2 after 200)
     assert!(err(&one.x) > 5.0 * err(&restarted.x));
+    // estimation on the periodic state (EstimateOptions::periodic): one cycle per run from the
+    // periodic state of its own parameters, the gradient through it. The data's own state is
+    // periodic to 1e-4 mmHg only: that is the floor of the error
+    let d = data(0);
+    let o: Vec<(usize, &Observations)> = d.iter().map(|(v, o)| (*v, o)).collect();
+    let per = estimate_network(
+        &cycle,
+        &o,
+        &bounds,
+        Some(x0.clone()),
+        &EstimateOptions {
+            periodic: true,
+            ..EstimateOptions::default()
+        },
+        None,
+    )
+    .unwrap();
+    println!(
+        "periodic: x {:?}, error {:.2e}, J {:.2e}, {} iterations, {} runs, {} gradients, {} cycles, {} sweeps, {}",
+        per.x,
+        err(&per.x),
+        per.fun,
+        per.nit,
+        per.nfev,
+        per.njev,
+        per.periodic_cycles,
+        per.periodic_sweeps,
+        per.message
+    );
+    assert!(per.success, "{}", per.message);
+    assert!(err(&per.x) < err(&restarted.x) / 100.0);
 }
 
 /// Anderson acceleration (docs/model.md §9, "Anderson acceleration"): to a tight tolerance the
