@@ -28,7 +28,8 @@ gradient), ident (standard errors at the truth), noise (fits at each level and s
 truth), line (the periodic misfit along the start-truth segment), oracle (a diagnostic: one
 search from the truth's periodic state, no restarts), periodic (one tg1d.estimate call with
 periodic=True: every run from the periodic state of its own parameters, the gradient through
-it), report (print the tables of the JSON).
+it), periodic_noise (the same from the truth with noisy data, per level and seed), report
+(print the tables of the JSON).
 
 Writes OUT/twin_adan56.json (merged with an existing one, part by part) and OUT/twin_adan56.png;
 docs/twin-adan56.md reports a run.
@@ -429,13 +430,21 @@ def main() -> int:
                 log(f"[gn_noise] {json.dumps({k: v for k, v in rec.items() if k not in ('theta', 'rel_error')})}")
                 doc["gn_noisy"].append(rec)
                 save()
+    truth_tight = []
+
+    def tight():
+        # the truth's periodic state to 1e-10 (Anderson), for the periodic parts
+        if not truth_tight:
+            truth_tight.append(one_cycle(base, true, names, None).periodic(
+                tol_mmhg=None, rtol=1e-10, anderson=5, max_cycles=200, require_converged=True))
+        return truth_tight[0]
+
     if "periodic" in parts:
         # one tg1d.estimate call with periodic=True (docs/model.md section 9, "Estimation on the
         # periodic state"): every run the cycle from the periodic state of its own parameters,
         # the gradient through that state; the data from the truth's periodic state to 1e-10
         # (Anderson), the start from rest at theta0
-        pt = one_cycle(base, true, names, None).periodic(tol_mmhg=None, rtol=1e-10, anderson=5,
-                                                         max_cycles=200, require_converged=True)
+        pt = tight()
         obs_p, _, _ = make_data(pt.problem)
         t1, c1 = time.perf_counter(), time.process_time()
         hist = []
@@ -462,6 +471,39 @@ def main() -> int:
                                   "cpu_seconds": round(time.process_time() - c1, 1),
                                   "history": hist})
         save()
+    if "periodic_noise" in parts:
+        # noisy data of the truth's periodic cycle, one periodic=True fit per level and seed from
+        # the truth (its periodic state the first search's start): the spread of converged fits
+        # of the exact periodic objective against the standard errors
+        pt = tight()
+        doc.setdefault("periodic_noisy", [])
+        for level in [float(x) for x in a.levels.split(",")]:
+            for s_ in range(a.seeds):
+                seed = 100 + s_
+                if any(r["level"] == level and r["seed"] == seed for r in doc["periodic_noisy"]):
+                    continue
+                obs, _, _ = make_data(pt.problem, level, seed)
+                t1, c1 = time.perf_counter(), time.process_time()
+                deadline = t1 + a.noise_budget
+
+                def stop_p(*_):
+                    if time.perf_counter() > deadline:
+                        raise StopIteration
+
+                res = tg1d.estimate(pt.problem, obs, params={n: (x, y) for n, x, y in zip(names, lo, hi)},
+                                    max_iter=MAX_ITER, periodic=True, log_scale=True,
+                                    progress=True, callback=stop_p)
+                th = np.array([float(res.params[n]) for n in names])
+                rec = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+                              "njev": int(res.njev), "termination": res.termination,
+                              "J": float(res.fun), "periodic_cycles": int(res.periodic_cycles),
+                              "periodic_sweeps": int(res.periodic_sweeps),
+                              "seconds": round(time.perf_counter() - t1, 1),
+                              "cpu_seconds": round(time.process_time() - c1, 1)})
+                rec.update(level=level, seed=seed)
+                log(f"[periodic_noise] {json.dumps({k: v for k, v in rec.items() if k not in ('theta', 'rel_error')})}")
+                doc["periodic_noisy"].append(rec)
+                save()
     if "gn2" in parts:
         # Gauss-Newton passes on runs of two cycles with the data on the second (the cycle
         # before the data damps the start state's lag), each pass from the periodic state at

@@ -109,13 +109,14 @@ pub fn gradient_network_periodic(
         run.beta1_wanted(b)?;
     }
     let misfit = run.forward()?;
-    let grads = run.backward_network()?;
-    gradient_network_periodic_from(problem, obs, budget, beta1, opts, misfit, grads)
+    gradient_network_periodic_from(problem, obs, budget, beta1, opts, misfit, &mut run)
 }
 
-/// [`gradient_network_periodic`] from its first sweep, the plain gradient of the cycle
-/// (`misfit`, `grads`: a [`GradientRun`]'s forward and backward sweeps of `problem`, the run an
-/// optimizer already made for J).
+/// [`gradient_network_periodic`] from a run of `problem` whose forward sweep is done (`run`, its
+/// `misfit`: the run an optimizer already made for J). The run's backward sweep is the first
+/// sweep, from `mu = 0`: the plain gradient of the cycle. (Starting instead from the last
+/// gradient's `mu`, at the optimizer's previous point, took more sweeps on the bifurcation
+/// twins: 49 and 48 against 44 and 46.)
 pub fn gradient_network_periodic_from(
     problem: &NetProblem,
     obs: &[(usize, &Observations)],
@@ -123,7 +124,7 @@ pub fn gradient_network_periodic_from(
     beta1: Option<&[bool]>,
     opts: &PeriodicGradientOptions,
     misfit: Misfit,
-    first: Vec<InputVector>,
+    run: &mut GradientRun,
 ) -> Result<PeriodicGradient> {
     opts.validate()?;
     let net = problem.network();
@@ -132,7 +133,7 @@ pub fn gradient_network_periodic_from(
     let mut acc = Anderson::new(opts.anderson.max(1), w.clone());
     let mut mu = vec![0.0; w.len()];
     let mut residuals = Vec::new();
-    let mut grads = first;
+    let mut grads = run.backward_network()?;
     let mut sweep = 1;
     loop {
         let f: Vec<f64> = flatten(

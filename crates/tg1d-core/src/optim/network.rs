@@ -255,23 +255,24 @@ impl NetObjective<'_> {
         let (_, _, p, run, m) = c
             .as_mut()
             .ok_or_else(|| Tg1dError::Estimation("internal: no cached run".into()))?;
-        let mut g: Vec<InputVector> = run.backward_network()?;
-        if let Some(per) = &self.periodic {
-            let mut per = per.borrow_mut();
-            let beta1 = self.set.beta1_vessels(p.network.len());
-            let m = *m;
-            let pg = gradient_network_periodic_from(
-                p,
-                self.obs,
-                self.budget,
-                Some(&beta1),
-                &per.adjoint,
-                m,
-                g,
-            )?;
-            per.sweeps += pg.sweeps as u64;
-            g = pg.grads;
-        }
+        let g: Vec<InputVector> = match &self.periodic {
+            None => run.backward_network()?,
+            Some(per) => {
+                let mut per = per.borrow_mut();
+                let beta1 = self.set.beta1_vessels(p.network.len());
+                let pg = gradient_network_periodic_from(
+                    p,
+                    self.obs,
+                    self.budget,
+                    Some(&beta1),
+                    &per.adjoint,
+                    *m,
+                    run,
+                )?;
+                per.sweeps += pg.sweeps as u64;
+                pg.grads
+            }
+        };
         let gt = self.set.pullback(p, &g)?;
         let chain = self.scaling.dtheta_dy(y);
         // a gradient is asked for at each accepted point: the restart counts them
