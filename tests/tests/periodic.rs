@@ -1025,3 +1025,69 @@ fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
         &["n_steps", "8000"],
     );
 }
+
+/// The tangents through the periodic state (`tangent_network_periodic_many`): along each
+/// parameter direction the tangent of dJ equals the gradient through the periodic state
+/// (tangent against adjoint of the periodic problem), and the tangent of the model fluxes at
+/// the observations matches central differences of the fluxes of the cycles from each point's
+/// own periodic state.
+#[test]
+fn tangents_through_the_periodic_state_match_the_adjoint_and_central_differences() {
+    use tg1d_core::adjoint::periodic::tangent_network_periodic_many;
+    use tg1d_tests::builders::model_values;
+    let base = bifurcation().with_n_steps(8000).unwrap();
+    let net = base.network().clone();
+    let named = |n: &str| NetParam::parse(&net, n).unwrap();
+    let set = NetParamSet::new(
+        &base,
+        &[
+            named("c1.r2"),
+            named("c2.c"),
+            NetParam::factor(&net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
+        ],
+    )
+    .unwrap();
+    let p = periodic_cycle(&base);
+    let obs = net_obs(&p);
+    let o = refs(&obs);
+    let opts = PeriodicGradientOptions {
+        rtol: 1e-12,
+        ..PeriodicGradientOptions::default()
+    };
+    let ds: Vec<_> = (0..set.len())
+        .map(|j| set.pushforward(&p, j).unwrap())
+        .collect();
+    let pt = tangent_network_periodic_many(&p, &o, &ds, &opts).unwrap();
+    assert!(pt.converged, "{:?}", pt.residuals);
+    let pg = gradient_network_periodic(&p, &o, None, None, &opts).unwrap();
+    let g = set.pullback(&p, &pg.grads).unwrap();
+    let x0 = set.get(&p).unwrap();
+    for j in 0..set.len() {
+        let dj = pt.runs[j].dj;
+        let rel = (dj - g[j]).abs() / g[j].abs();
+        println!("theta[{j}]: tangent {dj:+.12e}, adjoint {:+.12e} (rel {rel:.1e}), {} tangent runs", g[j], pt.sweeps[j]);
+        assert!(rel <= 1e-9, "theta[{j}]");
+        // the fluxes at the observations, by central differences of the periodic cycles
+        let h = 1e-4 * x0[j].abs();
+        let flux_at = |s: f64| -> Vec<f64> {
+            let mut x = x0.clone();
+            x[j] += s * h;
+            let q = periodic_cycle(&set.apply(&p, &x).unwrap());
+            model_values(&q, &obs).into_iter().flat_map(|(_, f)| f).collect()
+        };
+        let (fp, fm) = (flux_at(1.0), flux_at(-1.0));
+        let fd: Vec<f64> = fp.iter().zip(&fm).map(|(a, b)| (a - b) / (2.0 * h)).collect();
+        let d = &pt.runs[j].d_flux;
+        assert_eq!(d.len(), fd.len());
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for (a, b) in d.iter().zip(&fd) {
+            if a.is_finite() && b.is_finite() {
+                num += (a - b) * (a - b);
+                den += b * b;
+            }
+        }
+        let rel = (num / den).sqrt();
+        println!("  flux tangent against central differences: {rel:.1e} (relative 2-norm)");
+        assert!(rel <= 1e-6, "theta[{j}]: {rel}");
+    }
+}

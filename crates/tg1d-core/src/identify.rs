@@ -177,7 +177,7 @@ pub struct SiteSensitivity {
 /// many directions leaves the caches: measured on the ADAN56 twin's 41 components
 /// (docs/twin-adan56.md), 4.4, 3.9, 4.3 and 6.6 forward runs per component in runs of 4, 8, 16
 /// and 41 directions, against 7.7 one by one.
-const TANGENT_CHUNK: usize = 8;
+pub(crate) const TANGENT_CHUNK: usize = 8;
 
 /// The tangent runs along every component of `set` at the values in `problem`, in order (runs
 /// of [`TANGENT_CHUNK`] directions, each bitwise the run along one).

@@ -17,7 +17,7 @@
 //! gradient through `k` cycles from the periodic state.
 
 use super::driver::GradientRun;
-use super::InputVector;
+use super::{InputVector, TangentRun};
 use crate::error::{Result, Tg1dError};
 use crate::forward::anderson::{weighted_norm, Anderson};
 use crate::forward::periodic::{flatten, state_weights, unflatten};
@@ -180,4 +180,100 @@ pub fn gradient_network_periodic_from(
         run.forward()?;
         grads = run.backward_network()?;
     }
+}
+
+/// The outcome of [`tangent_network_periodic_many`].
+#[derive(Clone, Debug)]
+pub struct PeriodicTangents {
+    /// per direction, its tangent run of the cycle from the periodic state's tangent: the
+    /// tangents of the model values through the periodic state
+    pub runs: Vec<TangentRun>,
+    /// per direction, the tangent of the periodic state (area, flux per vessel)
+    pub d_start: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
+    /// per direction, the tangent runs it took
+    pub sweeps: Vec<usize>,
+    /// per direction, its last `|| F(dx) - dx || / || F(dx) ||`
+    pub residuals: Vec<f64>,
+    /// every direction's residual below `rtol`
+    pub converged: bool,
+}
+
+/// The tangents of the misfit's model values of one cycle of `problem` through its periodic
+/// state (docs/model.md §9, "The gradient through the periodic state"): along each parameter
+/// direction `d` of `ds` (their initial-state entries are not used), the tangent of the periodic
+/// state solves `dx = Phi_x dx + Phi_theta d`, the fixed point of tangent runs of the cycle from
+/// `dx` (`F(dx)` is the run's final-state tangent), mixed by Anderson per direction with the
+/// periodic driver's weights until `|| F(dx) - dx || <= rtol || F(dx) ||`; the run from that
+/// `dx` is the direction's tangent. The directions still moving are run together, in runs of
+/// [`crate::identify::TANGENT_CHUNK`]. `problem` is one cycle from the periodic state of its
+/// own parameters (as for [`gradient_network_periodic`]).
+pub fn tangent_network_periodic_many(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    ds: &[Vec<InputVector>],
+    opts: &PeriodicGradientOptions,
+) -> Result<PeriodicTangents> {
+    opts.validate()?;
+    let net = problem.network();
+    let n_nodes: Vec<usize> = (0..net.len()).map(|v| net.vessel(v).mesh.n_nodes()).collect();
+    let w = state_weights(net);
+    let nd = ds.len();
+    let mut dirs: Vec<Vec<InputVector>> = ds.to_vec();
+    for d in dirs.iter_mut() {
+        for g in d.iter_mut() {
+            g.initial_area.iter_mut().for_each(|x| *x = 0.0);
+            g.initial_flux.iter_mut().for_each(|x| *x = 0.0);
+        }
+    }
+    let mut dx: Vec<Vec<f64>> = vec![vec![0.0; w.len()]; nd];
+    let mut acc: Vec<Anderson> = (0..nd)
+        .map(|_| Anderson::new(opts.anderson.max(1), w.clone()))
+        .collect();
+    let mut runs: Vec<Option<TangentRun>> = vec![None; nd];
+    let mut sweeps = vec![0usize; nd];
+    let mut residuals = vec![f64::INFINITY; nd];
+    let mut active: Vec<usize> = (0..nd).collect();
+    while !active.is_empty() {
+        let mut next_active = Vec::new();
+        for chunk in active.chunks(crate::identify::TANGENT_CHUNK) {
+            let batch: Vec<Vec<InputVector>> = chunk.iter().map(|&j| dirs[j].clone()).collect();
+            let out = super::tangent_network_many(problem, obs, &batch)?;
+            for (&j, run) in chunk.iter().zip(out) {
+                sweeps[j] += 1;
+                let f = flatten(&run.d_end);
+                let d: Vec<f64> = f.iter().zip(&dx[j]).map(|(f, x)| f - x).collect();
+                let nf = weighted_norm(&w, &f);
+                let res = if nf > 0.0 {
+                    weighted_norm(&w, &d) / nf
+                } else {
+                    0.0
+                };
+                residuals[j] = res;
+                runs[j] = Some(run);
+                if res <= opts.rtol || sweeps[j] >= opts.max_sweeps {
+                    continue;
+                }
+                if opts.anderson == 0 {
+                    dx[j] = f;
+                } else {
+                    acc[j].push(std::mem::take(&mut dx[j]), d);
+                    dx[j] = acc[j].next();
+                }
+                for (g, (a, q)) in dirs[j].iter_mut().zip(unflatten(&dx[j], &n_nodes)) {
+                    g.initial_area = a;
+                    g.initial_flux = q;
+                }
+                next_active.push(j);
+            }
+        }
+        active = next_active;
+    }
+    let converged = residuals.iter().all(|r| *r <= opts.rtol);
+    Ok(PeriodicTangents {
+        runs: runs.into_iter().map(|r| r.expect("every direction ran")).collect(),
+        d_start: dx.iter().map(|x| unflatten(x, &n_nodes)).collect(),
+        sweeps,
+        residuals,
+        converged,
+    })
 }

@@ -41,6 +41,8 @@ pub struct TangentRun {
     pub clinical_values: Vec<f64>,
     /// their tangents
     pub d_clinical: Vec<f64>,
+    /// the tangent of the final state `U^{Nt}`, per vessel (area, flux)
+    pub d_end: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
 #[inline]
@@ -776,6 +778,12 @@ fn run_tangent(
             clinical: Vec::new(),
             clinical_values: Vec::new(),
             d_clinical: Vec::new(),
+            d_end: (0..nv)
+                .map(|v| {
+                    let (a, q) = ns.parts(v, &du[dir]);
+                    (a.to_vec(), q.to_vec())
+                })
+                .collect(),
         };
         for ((_, op, _), (dma, dmq, dmp)) in ops.iter().zip(t) {
             out.dj += op.tangent_cost(&dma, &dmq, &dmp);
