@@ -355,8 +355,9 @@ def estimate(
         and a wide spread of curvatures (noise-free twins) it needs far fewer iterations. It
         uses ``max_iter``, ``gtol``, ``ftol``, ``maxls`` (trials per iteration) and
         ``log_scale``; ``njev`` counts its tangent runs and its adjoint gradients (one per
-        accepted point); ``restart_every`` and ``periodic`` are refused
-    periodic : bool, default False (networks, L-BFGS)
+        accepted point); ``restart_every`` is refused; with ``periodic`` its Jacobian's columns go
+        through the periodic state too (a tangent fixed point per column)
+    periodic : bool, default False (networks)
         data of the periodic state: the problem is one cycle (``n_steps = T / dt``) and every
         run is that cycle from the periodic state of its own parameters (the Anderson-accelerated
         driver of ``Problem.periodic``, each search from the state found last), its gradient

@@ -924,7 +924,8 @@ fn the_gradient_through_the_periodic_state_matches_central_differences() {
 /// Estimation on the periodic state (`EstimateOptions::periodic`): a twin whose data are a cycle
 /// of the truth's periodic state (flux at five sites of every vessel, noise-free) comes back to
 /// 1e-6 from a start 20–40 % off, every run from the periodic state of its own parameters, with
-/// the gradient through it; the counts are reported; the misuses are refused by name.
+/// the gradient through it, by L-BFGS and, in fewer iterations, by Gauss–Newton (its Jacobian
+/// through the periodic state); the counts are reported; the misuses are refused by name.
 #[test]
 fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
     use tg1d_core::optim::{estimate_network, EstimateOptions, Method, NetBounds};
@@ -983,6 +984,34 @@ fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
         assert!((x / t - 1.0).abs() < 1e-6, "{:?} against {truth_x:?}", res.x);
     }
     assert!(res.periodic_cycles >= res.nfev && res.periodic_sweeps >= res.njev);
+    // Gauss–Newton on the periodic state: the Jacobian's columns through the periodic state too
+    let gn = estimate_network(
+        &p0,
+        &o,
+        &bounds,
+        None,
+        &EstimateOptions {
+            method: Method::GaussNewton,
+            ..opts.clone()
+        },
+        None,
+    )
+    .unwrap();
+    println!(
+        "periodic twin, Gauss-Newton: x/truth - 1 = {:?}, J {:.2e}, {} iterations, {} runs, {} cycles, {} sweeps, {}",
+        gn.x.iter().zip(&truth_x).map(|(x, t)| x / t - 1.0).collect::<Vec<_>>(),
+        gn.fun,
+        gn.nit,
+        gn.nfev,
+        gn.periodic_cycles,
+        gn.periodic_sweeps,
+        gn.message
+    );
+    assert!(gn.success, "{}", gn.message);
+    for (x, t) in gn.x.iter().zip(&truth_x) {
+        assert!((x / t - 1.0).abs() < 1e-6, "{:?} against {truth_x:?}", gn.x);
+    }
+    assert!(gn.nit < res.nit, "{} against {}", gn.nit, res.nit);
     // the problem returned is the cycle from the estimate's periodic state
     let back = periodic_cycle(&res.problem);
     let d = dp_max(
@@ -1004,13 +1033,6 @@ fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
             ..opts.clone()
         },
         &["restart_every", "periodic"],
-    );
-    say(
-        EstimateOptions {
-            method: Method::GaussNewton,
-            ..opts.clone()
-        },
-        &["periodic", "lbfgs"],
     );
     say(
         EstimateOptions {

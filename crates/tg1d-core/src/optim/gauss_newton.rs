@@ -21,7 +21,8 @@
 //! parameters), where its steps follow the determined directions at once.
 
 use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Scaling};
-use super::network::{active_bounds, layout, NetBounds, NetEstimateResult};
+use super::network::{active_bounds, layout, NetBounds, NetEstimateResult, Periodic};
+use crate::adjoint::periodic::{gradient_network_periodic_from, tangent_network_periodic_many};
 use super::projected_lbfgs::Termination;
 use crate::adjoint::GradientRun;
 use crate::error::{Result, Tg1dError};
@@ -44,16 +45,16 @@ struct Linearization {
     misfit: Misfit,
 }
 
-/// The residual vector and its Jacobian with respect to `y` at `theta` (one tangent run per
-/// component).
+/// The residual vector and its Jacobian with respect to `y` of the run of `p` (one tangent run
+/// per component; with `per`, through the periodic state: `p` is then the cycle from it, and
+/// each column a tangent fixed point, `adjoint::periodic::tangent_network_periodic_many`).
 fn linearize(
-    base: &NetProblem,
+    p: &NetProblem,
     obs: &[(usize, &Observations)],
     set: &NetParamSet,
-    theta: &[f64],
     dtheta_dy: &[f64],
+    per: Option<&mut Periodic>,
 ) -> Result<Linearization> {
-    let p = set.apply(base, theta)?;
     let sets: Vec<&Observations> = obs.iter().map(|(_, o)| *o).collect();
     let unit = crate::identify::Noise {
         area: 1.0,
@@ -66,7 +67,18 @@ fn linearize(
     let mut cols = Vec::with_capacity(set.len());
     let mut r = Vec::new();
     let mut misfit = None;
-    for (j, t) in net_tangents(&p, obs, set)?.into_iter().enumerate() {
+    let tangents = match per {
+        None => net_tangents(p, obs, set)?,
+        Some(per) => {
+            let ds = (0..set.len())
+                .map(|j| set.pushforward(p, j))
+                .collect::<Result<Vec<_>>>()?;
+            let pt = tangent_network_periodic_many(p, obs, &ds, &per.adjoint)?;
+            per.sweeps += pt.sweeps.iter().sum::<usize>() as u64;
+            pt.runs
+        }
+    };
+    for (j, t) in tangents.into_iter().enumerate() {
         if j == 0 {
             for row in &t.clinical {
                 w.push(row.weight);
@@ -172,7 +184,8 @@ fn damping_after_success(mu: f64, rho: f64) -> f64 {
 
 /// [`super::estimate_network`] by damped Gauss–Newton (see the module docs). The options used:
 /// `max_iter`, `gtol`, `ftol` (as for L-BFGS, on `J / J_start` in the scaled variables),
-/// `maxls` (trials per iteration), `log_scale`; `restart_every` must be 0.
+/// `maxls` (trials per iteration), `log_scale`, `periodic` (every run from the periodic state of
+/// its own parameters, the Jacobian and the gradient through it); `restart_every` must be 0.
 pub(crate) fn estimate_network_gn(
     base: &NetProblem,
     obs: &[(usize, &Observations)],
@@ -187,13 +200,7 @@ pub(crate) fn estimate_network_gn(
             "is for the L-BFGS method; with method gauss_newton, which keeps no memory between iterations, restart between calls (Problem.periodic at the estimate, then estimate again) -- or set restart_every = 0",
         ));
     }
-    if opts.periodic {
-        return Err(Tg1dError::input(
-            "periodic",
-            "is for the L-BFGS method (its gradient goes through the periodic state; the Gauss-Newton \
-             Jacobian through it is not done) -- use method lbfgs, or set periodic = false",
-        ));
-    }
+    let mut per = Periodic::new(base, opts)?;
     let (set, lo, hi, x0) = layout(base, bounds, x0)?;
     let scaling = if opts.log_scale {
         Scaling::new_log(&lo, &hi, &x0)
@@ -205,8 +212,18 @@ pub(crate) fn estimate_network_gn(
     let p_count = set.len() as u64;
     let mut y = scaling.y(&x0);
     let mut theta = theta_of(&y);
+    // the run's problem at theta: the parameters applied, and with `periodic` the cycle from
+    // their periodic state
+    let problem_at = |theta: &[f64], per: &mut Option<Periodic>| -> Result<NetProblem> {
+        let p = set.apply(base, theta)?;
+        match per {
+            None => Ok(p),
+            Some(per) => per.cycle_of(p),
+        }
+    };
+    let mut p_now = problem_at(&theta, &mut per)?;
     // the linearization at the current point, made when an iteration needs it
-    let first = linearize(base, obs, &set, &theta, &scaling.dtheta_dy(&y))?;
+    let first = linearize(&p_now, obs, &set, &scaling.dtheta_dy(&y), per.as_mut())?;
     let mut njev = p_count;
     let mut nfev = 0u64;
     let mut misfit = first.misfit;
@@ -244,7 +261,7 @@ pub(crate) fn estimate_network_gn(
             };
         }
         if lin.is_none() {
-            let l = linearize(base, obs, &set, &theta, &scaling.dtheta_dy(&y))?;
+            let l = linearize(&p_now, obs, &set, &scaling.dtheta_dy(&y), per.as_mut())?;
             njev += p_count;
             let (gl, hl) = normal_equations(&l);
             g = gl;
@@ -272,7 +289,7 @@ pub(crate) fn estimate_network_gn(
             let tt = theta_of(&yt);
             nfev += 1;
             // the trial's run, kept for its gradient if it is accepted
-            let run = set.apply(base, &tt).and_then(|p| {
+            let run = problem_at(&tt, &mut per).and_then(|p| {
                 let mut run = GradientRun::new_network(&p, obs, opts.memory_budget)?;
                 run.beta1_wanted(&beta1)?;
                 let m = run.forward()?;
@@ -299,14 +316,31 @@ pub(crate) fn estimate_network_gn(
         };
         let reduction = (j_now - m.j) / j_now.max(m.j).max(j_start);
         // the gradient at the new point: one adjoint sweep of its run (the tests need it; the
-        // Jacobian is made only if another iteration follows)
-        let gi = run.backward_network()?;
+        // Jacobian is made only if another iteration follows), through the periodic state with
+        // `periodic`
+        let gi = match per.as_mut() {
+            None => run.backward_network()?,
+            Some(pr) => {
+                let pg = gradient_network_periodic_from(
+                    &p,
+                    obs,
+                    opts.memory_budget,
+                    Some(&beta1),
+                    &pr.adjoint,
+                    m,
+                    &mut run,
+                )?;
+                pr.sweeps += pg.sweeps as u64;
+                pg.grads
+            }
+        };
         njev += 1;
         let gt = set.pullback(&p, &gi)?;
         y = yt;
         theta = tt;
         misfit = m;
         lin = None;
+        p_now = p;
         g = DVector::from_iterator(
             gt.len(),
             gt.iter().zip(scaling.dtheta_dy(&y)).map(|(a, b)| a * b),
@@ -348,10 +382,10 @@ pub(crate) fn estimate_network_gn(
     Ok(NetEstimateResult {
         names: set.names(&base.network),
         sizes: set.sizes.clone(),
-        problem: set.apply(base, &theta)?,
+        problem: p_now,
         restarts: 0,
-        periodic_cycles: 0,
-        periodic_sweeps: 0,
+        periodic_cycles: per.as_ref().map_or(0, |p| p.cycles),
+        periodic_sweeps: per.as_ref().map_or(0, |p| p.sweeps),
         x: theta,
         fun: misfit.j,
         jac,

@@ -112,22 +112,33 @@ struct Restart {
     flag: Arc<AtomicBool>,
 }
 
-/// Estimation on the periodic state (`EstimateOptions::periodic`).
-struct Periodic {
+/// Estimation on the periodic state (`EstimateOptions::periodic`), for both methods.
+pub(super) struct Periodic {
     /// the driver's options (relative criterion, Anderson)
     driver: PeriodicOptions,
-    /// the adjoint's fixed point
-    adjoint: PeriodicGradientOptions,
+    /// the fixed points of the adjoint and of the tangents
+    pub(super) adjoint: PeriodicGradientOptions,
     /// the periodic state found last (the next search starts there)
     last: Option<Vec<(Vec<f64>, Vec<f64>)>>,
-    /// cycles run, backward sweeps made
-    cycles: u64,
-    sweeps: u64,
+    /// cycles run; sweeps of the cycle made through the periodic state (backward sweeps of the
+    /// gradients, tangent runs of Gauss–Newton's columns)
+    pub(super) cycles: u64,
+    pub(super) sweeps: u64,
 }
 
 impl Periodic {
-    /// The periodic mode's checks: L-BFGS without restarts, a problem of one cycle.
-    fn new(base: &NetProblem, opts: &EstimateOptions) -> Result<Option<Periodic>> {
+    /// The cycle from the periodic state of `p`'s parameters (searched from the last one found).
+    pub(super) fn cycle_of(&mut self, p: NetProblem) -> Result<NetProblem> {
+        let p = p.with_initial(self.last.clone())?;
+        let run = run_network_to_periodic(&p, &self.driver)?;
+        self.cycles += run.report.cycles as u64;
+        let next = run.next_problem();
+        self.last = next.initial().map(|s| s.to_vec());
+        Ok(next)
+    }
+
+    /// The periodic mode's checks: without restarts, a problem of one cycle.
+    pub(super) fn new(base: &NetProblem, opts: &EstimateOptions) -> Result<Option<Periodic>> {
         if !opts.periodic {
             return Ok(None);
         }
@@ -219,16 +230,10 @@ impl NetObjective<'_> {
     /// from the periodic state of theta (searched from the last one found).
     fn run_problem_at(&self, theta: &[f64]) -> Result<NetProblem> {
         let p = self.problem_at(theta)?;
-        let Some(per) = &self.periodic else {
-            return Ok(p);
-        };
-        let mut per = per.borrow_mut();
-        let p = p.with_initial(per.last.clone())?;
-        let run = run_network_to_periodic(&p, &per.driver)?;
-        per.cycles += run.report.cycles as u64;
-        let next = run.next_problem();
-        per.last = next.initial().map(|s| s.to_vec());
-        Ok(next)
+        match &self.periodic {
+            None => Ok(p),
+            Some(per) => per.borrow_mut().cycle_of(p),
+        }
     }
 
     /// J at `y`, keeping the run for the gradient.

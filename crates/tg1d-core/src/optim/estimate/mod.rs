@@ -86,9 +86,10 @@ pub struct EstimateOptions {
     /// [`crate::optim::gauss_newton`])
     #[serde(default)]
     pub method: Method,
-    /// networks only, L-BFGS: the problem is one cycle, and every run is that cycle from the
+    /// networks only: the problem is one cycle, and every run is that cycle from the
     /// periodic state of its own parameters (found by the Anderson-accelerated driver, each
-    /// from the periodic state found last), its gradient through that state
+    /// from the periodic state found last), its gradient (and Gauss–Newton's Jacobian) through
+    /// that state
     /// ([`crate::adjoint::periodic`]; docs/model.md §9, "Estimation on the periodic state")
     #[serde(default)]
     pub periodic: bool,
