@@ -311,6 +311,8 @@ def main() -> int:
     ap.add_argument("--oracle-level", type=float, default=0.0,
                     help="oracle part: noise level (0: noise-free, from the start; else from the truth)")
     ap.add_argument("--oracle-seed", type=int, default=100)
+    ap.add_argument("--method", default="lbfgs",
+                    help="periodic part: lbfgs or gauss_newton (its Jacobian through the periodic state)")
     ap.add_argument("--log-scale", action="store_true",
                     help="restart part: parameters scaled in their logarithm (log_scale=True)")
     a = ap.parse_args()
@@ -460,9 +462,9 @@ def main() -> int:
         res = tg1d.estimate(one_cycle(base, theta0, names, None), obs_p,
                             params={n: (x, y) for n, x, y in zip(names, lo, hi)},
                             max_iter=MAX_ITER, periodic=True, log_scale=True,
-                            progress=True, callback=cb_p)
+                            progress=True, callback=cb_p, method=a.method)
         th = np.array([float(res.params[n]) for n in names])
-        doc["periodic"] = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
+        doc["periodic" if a.method == "lbfgs" else f"periodic_{a.method}"] = errors({"theta": th.tolist(), "nit": int(res.nit), "nfev": int(res.nfev),
                                   "njev": int(res.njev), "termination": res.termination,
                                   "J": float(res.fun), "periodic_cycles": int(res.periodic_cycles),
                                   "periodic_sweeps": int(res.periodic_sweeps),

@@ -328,3 +328,56 @@ def test_estimation_on_the_periodic_state_recovers_a_resistance(tmp_path):
         tg1d.estimate(two, obs, params={"c1.r2": (0.3 * r2, 3 * r2)}, periodic=True)
     with pytest.raises(tg1d.InputError, match="periodic_rtol"):
         tg1d.estimate(start, obs, params={"c1.r2": (0.3 * r2, 3 * r2)}, periodic=True, periodic_rtol=0.5)
+
+
+def test_standard_errors_through_the_periodic_state_match_the_spread_of_periodic_fits():
+    """``identifiability(..., periodic=True)``: the analysis at the cycle from the periodic state,
+    its tangents through that state. Its standard errors match the spread over seeds of noisy
+    ``estimate(..., periodic=True)`` fits. (Here they are within 2.3 % of the one-cycle analysis
+    at a fixed start, which describes another estimation, the start held: the columns through the
+    periodic state differ little at this data, unlike the gradients of misfits far from their
+    minimum, tests/tests/periodic.rs.)"""
+    problem = bifurcation()
+    one = tg1d.Problem(problem.network, dt=problem.dt, n_steps=8000)
+    truth = one.periodic(tol_mmhg=None, rtol=1e-10, anderson=5, max_cycles=200)
+    sim = truth.simulation
+    names = ["c1.r2", "c2.c"]
+    true = np.array([float(one.get_param(n)) for n in names])
+    qmax = max(np.abs(sim[n].flux).max() for n in sim.names)
+    sd = 0.01 * qmax
+
+    def data(seed=None):
+        rng = np.random.default_rng(seed)
+        obs = []
+        for name in sim.names:
+            s = sim[name]
+            i = s.z.size // 2
+            q = s.flux[1:, i:i + 1].copy()
+            if seed is not None:
+                q += sd * rng.standard_normal(q.shape)
+            obs.append(tg1d.Observations(z=[s.z[i]], t=sim.t[1:], flux=q, vessel=name))
+        return obs
+
+    per = tg1d.identifiability(one, data(), names, noise={"flux": sd}, periodic=True)
+    fixed = tg1d.identifiability(truth.problem, data(), names, noise={"flux": sd})
+    assert per["periodic"] and not fixed["periodic"] and isinstance(per["problem"], tg1d.Problem)
+    se = per["std_errors"]
+    print("SE through the periodic state", se, "at a fixed start", fixed["std_errors"])
+    bounds = {n: (0.3 * t, 3.0 * t) for n, t in zip(names, true)}
+    est = []
+    for seed in range(40):
+        res = tg1d.estimate(truth.problem, data(seed), params=bounds, periodic=True, log_scale=True)
+        est.append([float(res.params[n]) for n in names])
+    est = np.array(est)
+    spread = est.std(axis=0, ddof=1)
+    z = (est - true) / se
+    print("spread over seeds", spread, "z", z)
+    # the spread of 40 estimates estimates the standard error within about +-22 % (chi^2, 39
+    # dof; measured 0.87 and 1.02, and over 100 seeds the linear estimates -H^-1 S^T eps, with S
+    # by central differences of the periodic cycles, give 1.02 and 1.03: the first 10 seeds
+    # alone give 0.46 for c1.r2, a draw of probability below 1 %); about 95 % within 2 SE
+    assert np.all(spread / se < 1.33) and np.all(se / spread < 1.33)
+    assert np.mean(np.abs(z) < 2.0) >= 0.85
+    with pytest.raises(tg1d.InputError, match="n_steps.*8000"):
+        two = tg1d.Problem(problem.network, dt=problem.dt, n_steps=16000)
+        tg1d.identifiability(two, data(), names, noise={"flux": sd}, periodic=True)

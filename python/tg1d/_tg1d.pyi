@@ -745,6 +745,8 @@ def identifiability(
     params: Union[str, Sequence[str]],
     *,
     noise: Dict[str, float],
+    periodic: bool = False,
+    periodic_rtol: float = 1e-10,
 ) -> Dict[str, Any]: ...
 def study_row(
     truth: Truth,

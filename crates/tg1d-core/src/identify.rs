@@ -118,14 +118,78 @@ pub fn identifiability_network(
     noise: &Noise,
 ) -> Result<(Identifiability, Vec<SiteSensitivity>)> {
     let set = NetParamSet::new(problem, params)?;
+    check_size(set.len())?;
+    let tangents = net_tangents(problem, obs, &set)?;
+    identifiability_of(problem, obs, &set, noise, tangents)
+}
+
+/// [`identifiability_network`] of data of the periodic state (docs/model.md §9): `problem` is
+/// one cycle; the analysis is made at the cycle from the periodic state of its parameters (found
+/// from its initial state by the Anderson-accelerated driver to the relative change `rtol`), with
+/// the tangents through that state (`adjoint::periodic::tangent_network_periodic_many`, to the
+/// same `rtol`), so that the standard errors are those of an estimation with
+/// `EstimateOptions::periodic`. Also returns that cycle's problem.
+pub fn identifiability_network_periodic(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    params: &[NetParam],
+    noise: &Noise,
+    rtol: f64,
+) -> Result<(Identifiability, Vec<SiteSensitivity>, NetProblem)> {
+    use crate::adjoint::periodic::{tangent_network_periodic_many, PeriodicGradientOptions};
+    use crate::forward::periodic::{cycle_of, run_network_to_periodic, PeriodicOptions};
+    let set = NetParamSet::new(problem, params)?;
+    check_size(set.len())?;
+    let opts = PeriodicGradientOptions {
+        rtol,
+        ..PeriodicGradientOptions::default()
+    };
+    opts.validate()?;
+    let (_, spc) = cycle_of(problem)?;
+    if problem.n_steps() != spc {
+        return Err(Tg1dError::input(
+            "n_steps",
+            format!(
+                "is {} but the analysis of periodic data is of one cycle of {spc} steps (T / dt) -- give n_steps = {spc} and data over that cycle",
+                problem.n_steps()
+            ),
+        ));
+    }
+    let run = run_network_to_periodic(
+        problem,
+        &PeriodicOptions {
+            tol_mmhg: None,
+            rtol: Some(rtol),
+            max_cycles: 300,
+            every: None,
+            require_converged: true,
+            anderson: 5,
+        },
+    )?;
+    let cycle = run.next_problem();
+    let ds = (0..set.len())
+        .map(|j| set.pushforward(&cycle, j))
+        .collect::<Result<Vec<_>>>()?;
+    let pt = tangent_network_periodic_many(&cycle, obs, &ds, &opts)?;
+    let (id, sites) = identifiability_of(&cycle, obs, &set, noise, pt.runs)?;
+    Ok((id, sites, cycle))
+}
+
+/// The analysis from the tangent runs along every component of `set`.
+fn identifiability_of(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    set: &NetParamSet,
+    noise: &Noise,
+    tangents: Vec<TangentRun>,
+) -> Result<(Identifiability, Vec<SiteSensitivity>)> {
     let p = set.len();
-    check_size(p)?;
     let sets: Vec<&Observations> = obs.iter().map(|(_, o)| *o).collect();
     let (mut wv, mut sv) = rows_of(&sets, noise);
     let n_waveform = wv.len();
     let mut cols: Vec<Vec<f64>> = Vec::with_capacity(p);
     let mut clinical = Vec::new();
-    for t in net_tangents(problem, obs, &set)? {
+    for t in tangents {
         if cols.is_empty() {
             clinical_rows(&t, noise, &mut wv, &mut sv);
             clinical = t.clinical.clone();

@@ -5,10 +5,10 @@ use crate::convert::{arr1, arr2, type_name};
 use crate::errors::{input_err, Result};
 use crate::gil::detached;
 use crate::network::{net_obs_of, refs};
-use crate::problem::{names_of, problem_of, ProblemKind};
+use crate::problem::{names_of, problem_of, ProblemKind, PyProblem};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use tg1d_core::identify::{identifiability_network, Noise};
+use tg1d_core::identify::{identifiability_network, identifiability_network_periodic, Noise};
 use tg1d_core::network::NetProblem;
 use tg1d_core::params::{NetParam, Param};
 
@@ -88,6 +88,12 @@ fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
 /// `vessel`, `set`, `z`, `quantity`, `sensitivity` (p,); `quantity` is "area", "flux",
 /// "pressure", or for a clinical value "systolic", "diastolic", "mean_flow", "flow_split").
 ///
+/// `periodic=True` (a network of one cycle, data of the periodic state): the analysis at the
+/// cycle from the periodic state of the problem's parameters (found from its initial state to
+/// the relative change `periodic_rtol`), with the tangents through that state, so that the
+/// standard errors are those of `estimate(..., periodic=True)` (docs/model.md §9); the dict's
+/// `problem` is that cycle.
+///
 /// >>> import numpy as np, tg1d
 /// >>> v = tg1d.Vessel(nodes=np.linspace(0, 10, 21), area0=3.0, beta=1e5)
 /// >>> t = np.linspace(0, 0.05, 51)
@@ -99,14 +105,18 @@ fn noise_of(obj: &Bound<'_, PyAny>) -> Result<Noise> {
 /// >>> id["names"], id["std_errors"].shape
 /// (['beta', 'r1'], (2,))
 #[pyfunction]
-#[pyo3(signature = (problem, obs, params, *, noise))]
+#[pyo3(signature = (problem, obs, params, *, noise, periodic=None, periodic_rtol=None))]
 pub fn identifiability<'py>(
     py: Python<'py>,
     problem: &Bound<'py, PyAny>,
     obs: &Bound<'py, PyAny>,
     params: &Bound<'py, PyAny>,
     noise: &Bound<'py, PyAny>,
+    periodic: Option<&Bound<'py, PyAny>>,
+    periodic_rtol: Option<&Bound<'py, PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
+    let periodic = crate::convert::flag_or(periodic, "periodic", false)?;
+    let rtol = crate::convert::float_or(periodic_rtol, "periodic_rtol", 1e-10)?;
     let pp = problem_of(problem)?;
     let names = names_of(params, "params")?;
     if names.is_empty() {
@@ -136,9 +146,20 @@ pub fn identifiability<'py>(
             (p.clone(), qs)
         }
     };
+    if periodic && matches!(pp.kind, ProblemKind::Single(_)) {
+        return Err(input_err(
+            "periodic",
+            "the analysis through the periodic state is for networks -- make the problem a one-vessel network (a tg1d.Network of that one vessel)",
+        ));
+    }
     let obs = net_obs_of(&np, obs)?;
-    let (id, sites) = detached(py, |_| {
-        identifiability_network(&np, &refs(&obs), &qs, &noise)
+    let (id, sites, cycle) = detached(py, |_| {
+        if periodic {
+            identifiability_network_periodic(&np, &refs(&obs), &qs, &noise, rtol)
+                .map(|(i, s, c)| (i, s, Some(c)))
+        } else {
+            identifiability_network(&np, &refs(&obs), &qs, &noise).map(|(i, s)| (i, s, None))
+        }
     })?;
     let p = id.theta.len();
     // component labels: "name" for a scalar, "name[i]" for a field's i-th value
@@ -187,5 +208,18 @@ pub fn identifiability<'py>(
         sl.append(e)?;
     }
     d.set_item("sites", sl)?;
+    d.set_item("periodic", periodic)?;
+    if let Some(c) = cycle {
+        d.set_item(
+            "problem",
+            Py::new(
+                py,
+                PyProblem {
+                    kind: ProblemKind::Network(c),
+                    memory_budget: pp.memory_budget,
+                },
+            )?,
+        )?;
+    }
     Ok(d)
 }
