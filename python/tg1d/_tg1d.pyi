@@ -745,9 +745,11 @@ def identifiability(
     params: Union[str, Sequence[str]],
     *,
     noise: Dict[str, float],
-    periodic: bool = False,
-    periodic_rtol: float = 1e-10,
-) -> Dict[str, Any]: ...
+    periodic: Optional[bool] = None,
+    periodic_rtol: Optional[float] = None,
+) -> Dict[str, Any]:
+    """``periodic=True``: the analysis at the cycle from the periodic state (found to the relative
+    change ``periodic_rtol``, default 1e-10), its columns through that state."""
 def study_row(
     truth: Truth,
     sections: int,

@@ -782,7 +782,11 @@ fn anderson_reaches_the_same_periodic_state_in_fewer_cycles() {
     // one periodic state: the two runs' waveforms differ by about the tolerances at most
     let d = dp_max(&p, &plain.last, &fast.last);
     for (v, d) in d.iter().enumerate() {
-        assert!(*d < 10.0 * tol * MMHG, "vessel {v}: {} mmHg apart", d / MMHG);
+        assert!(
+            *d < 10.0 * tol * MMHG,
+            "vessel {v}: {} mmHg apart",
+            d / MMHG
+        );
     }
     // restarted: one more cycle changes by less than the tolerance
     let tr = simulate_network(&fast.next_problem(), 100).unwrap();
@@ -918,7 +922,12 @@ fn the_gradient_through_the_periodic_state_matches_central_differences() {
         assert!((gp[j] - g[j]).abs() <= 1e-9 * g[j].abs(), "theta[{j}]");
     }
     println!("sweeps: Anderson {}, plain {}", pg.sweeps, plain.sweeps);
-    assert!(2 * pg.sweeps <= plain.sweeps, "{} against {}", pg.sweeps, plain.sweeps);
+    assert!(
+        2 * pg.sweeps <= plain.sweeps,
+        "{} against {}",
+        pg.sweeps,
+        plain.sweeps
+    );
 }
 
 /// Estimation on the periodic state (`EstimateOptions::periodic`): a twin whose data are a cycle
@@ -981,7 +990,11 @@ fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
     );
     assert!(res.success, "{}", res.message);
     for (x, t) in res.x.iter().zip(&truth_x) {
-        assert!((x / t - 1.0).abs() < 1e-6, "{:?} against {truth_x:?}", res.x);
+        assert!(
+            (x / t - 1.0).abs() < 1e-6,
+            "{:?} against {truth_x:?}",
+            res.x
+        );
     }
     assert!(res.periodic_cycles >= res.nfev && res.periodic_sweeps >= res.njev);
     // Gauss–Newton on the periodic state: the Jacobian's columns through the periodic state too
@@ -1087,7 +1100,10 @@ fn tangents_through_the_periodic_state_match_the_adjoint_and_central_differences
     for j in 0..set.len() {
         let dj = pt.runs[j].dj;
         let rel = (dj - g[j]).abs() / g[j].abs();
-        println!("theta[{j}]: tangent {dj:+.12e}, adjoint {:+.12e} (rel {rel:.1e}), {} tangent runs", g[j], pt.sweeps[j]);
+        println!(
+            "theta[{j}]: tangent {dj:+.12e}, adjoint {:+.12e} (rel {rel:.1e}), {} tangent runs",
+            g[j], pt.sweeps[j]
+        );
         assert!(rel <= 1e-9, "theta[{j}]");
         // the fluxes at the observations, by central differences of the periodic cycles
         let h = 1e-4 * x0[j].abs();
@@ -1095,10 +1111,17 @@ fn tangents_through_the_periodic_state_match_the_adjoint_and_central_differences
             let mut x = x0.clone();
             x[j] += s * h;
             let q = periodic_cycle(&set.apply(&p, &x).unwrap());
-            model_values(&q, &obs).into_iter().flat_map(|(_, f)| f).collect()
+            model_values(&q, &obs)
+                .into_iter()
+                .flat_map(|(_, f)| f)
+                .collect()
         };
         let (fp, fm) = (flux_at(1.0), flux_at(-1.0));
-        let fd: Vec<f64> = fp.iter().zip(&fm).map(|(a, b)| (a - b) / (2.0 * h)).collect();
+        let fd: Vec<f64> = fp
+            .iter()
+            .zip(&fm)
+            .map(|(a, b)| (a - b) / (2.0 * h))
+            .collect();
         let d = &pt.runs[j].d_flux;
         assert_eq!(d.len(), fd.len());
         let (mut num, mut den) = (0.0f64, 0.0f64);

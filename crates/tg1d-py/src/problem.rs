@@ -374,7 +374,9 @@ impl PyProblem {
     /// cycle; None: about 100 per cycle), `progress=False` (a line per cycle on stderr),
     /// `callback=None` (called with a dict after every cycle; raise StopIteration to stop),
     /// `require_converged=False` (at the cap raise `tg1d.NotPeriodicError` instead of
-    /// returning `converged == False`).
+    /// returning `converged == False`), `anderson=0` (start each cycle, once two have run, from
+    /// Anderson's mix of the last `anderson + 1`: for tight tolerances; a mixed cycle never
+    /// ends the run).
     ///
     /// Returns a `tg1d.PeriodicResult`: `.converged`, `.cycles`, `.initial` (the periodic
     /// state, for `initial=`), `.problem` (one cycle from it), `.simulation` (the last cycle),
@@ -396,7 +398,7 @@ impl PyProblem {
     /// True
     #[pyo3(
         signature = (**options),
-        text_signature = "($self, *, tol_mmhg=1.0, rtol=None, max_cycles=50, every=None, progress=False, callback=None, require_converged=False)"
+        text_signature = "($self, *, tol_mmhg=1.0, rtol=None, max_cycles=50, every=None, progress=False, callback=None, require_converged=False, anderson=0)"
     )]
     fn periodic(
         &self,

@@ -128,7 +128,9 @@ pub fn gradient_network_periodic_from(
 ) -> Result<PeriodicGradient> {
     opts.validate()?;
     let net = problem.network();
-    let n_nodes: Vec<usize> = (0..net.len()).map(|v| net.vessel(v).mesh.n_nodes()).collect();
+    let n_nodes: Vec<usize> = (0..net.len())
+        .map(|v| net.vessel(v).mesh.n_nodes())
+        .collect();
     let w: Vec<f64> = state_weights(net).iter().map(|w| 1.0 / w).collect();
     let mut acc = Anderson::new(opts.anderson.max(1), w.clone());
     let mut mu = vec![0.0; w.len()];
@@ -215,7 +217,9 @@ pub fn tangent_network_periodic_many(
 ) -> Result<PeriodicTangents> {
     opts.validate()?;
     let net = problem.network();
-    let n_nodes: Vec<usize> = (0..net.len()).map(|v| net.vessel(v).mesh.n_nodes()).collect();
+    let n_nodes: Vec<usize> = (0..net.len())
+        .map(|v| net.vessel(v).mesh.n_nodes())
+        .collect();
     let w = state_weights(net);
     let nd = ds.len();
     let mut dirs: Vec<Vec<InputVector>> = ds.to_vec();
@@ -270,7 +274,10 @@ pub fn tangent_network_periodic_many(
     }
     let converged = residuals.iter().all(|r| *r <= opts.rtol);
     Ok(PeriodicTangents {
-        runs: runs.into_iter().map(|r| r.expect("every direction ran")).collect(),
+        runs: runs
+            .into_iter()
+            .map(|r| r.expect("every direction ran"))
+            .collect(),
         d_start: dx.iter().map(|x| unflatten(x, &n_nodes)).collect(),
         sweeps,
         residuals,

@@ -194,13 +194,20 @@ mod tests {
         }
         fn fixed_point(&self) -> Vec<f64> {
             let y = self.h(&self.b);
-            let y: Vec<f64> = y.iter().zip(&self.lam).map(|(y, l)| y / (1.0 - l)).collect();
+            let y: Vec<f64> = y
+                .iter()
+                .zip(&self.lam)
+                .map(|(y, l)| y / (1.0 - l))
+                .collect();
             self.h(&y)
         }
     }
 
     fn err(a: &[f64], b: &[f64]) -> f64 {
-        a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
     }
 
     /// Iterations of `phi` from 0 until the error is below `tol` (at most `cap`).
@@ -245,10 +252,16 @@ mod tests {
         // memory for every difference: GMRES, exact after as many iterations as M has distinct
         // eigenvalues (8 here), one more for the first plain step
         let full = iterations(&lin, Some(20), 1e-10, 2000);
-        assert!(full <= 9, "Anderson with full memory took {full} iterations");
+        assert!(
+            full <= 9,
+            "Anderson with full memory took {full} iterations"
+        );
         // a window of 4 differences (measured 22): still more than 15 times fewer than plain
         let and = iterations(&lin, Some(4), 1e-10, 2000);
-        assert!(15 * and <= plain, "Anderson(4) took {and} iterations (plain {plain})");
+        assert!(
+            15 * and <= plain,
+            "Anderson(4) took {and} iterations (plain {plain})"
+        );
     }
 
     #[test]
@@ -286,7 +299,10 @@ mod tests {
         // find gamma by least squares on out - (x2 + f2) = -(G gamma) (G has full column rank)
         let d: Vec<f64> = (0..5).map(|i| xs[2][i] + fs[2][i] - out[i]).collect();
         let (g0, g1) = (g(0), g(1));
-        let a = [[dot(&g0, &g0), dot(&g0, &g1)], [dot(&g1, &g0), dot(&g1, &g1)]];
+        let a = [
+            [dot(&g0, &g0), dot(&g0, &g1)],
+            [dot(&g1, &g0), dot(&g1, &g1)],
+        ];
         let rhs = [dot(&g0, &d), dot(&g1, &d)];
         let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
         let gam = [

@@ -1,12 +1,12 @@
 //! The forward model: one Taylor–Galerkin step (docs/model.md §3) with its boundary and
 //! compatibility conditions (docs/model.md §4), and the checks made at every step.
 
+pub(crate) mod anderson;
 mod boundary;
 pub mod junction;
 mod kernel;
 pub mod net;
 pub mod parallel;
-pub(crate) mod anderson;
 pub mod periodic;
 pub mod tridiag;
 pub(crate) mod visco;

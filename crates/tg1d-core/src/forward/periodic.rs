@@ -371,8 +371,7 @@ pub fn run_network_to_periodic_with(
     let mut prev_p: Option<Vec<Vec<f64>>> = None;
     let mut status = PeriodicStatus::MaxCycles;
     let mut cycle = 0;
-    let mut acc =
-        (opts.anderson > 0).then(|| Anderson::new(opts.anderson, state_weights(&net)));
+    let mut acc = (opts.anderson > 0).then(|| Anderson::new(opts.anderson, state_weights(&net)));
     // a start from rest is far from the cycle: its pair would spoil the first mixes
     let from_rest = p.initial.is_none();
     // this cycle starts where the cycle before ended (or is the first)
@@ -560,7 +559,10 @@ pub fn run_network_to_periodic_with(
                 let f = y.iter().zip(&x).map(|(y, x)| y - x).collect();
                 a.push(x, f);
                 // a mix that did not decrease the residual: the history again from this cycle
-                if !plain && a.previous_norm().is_some_and(|prev| !(a.last_norm() < prev)) {
+                if !plain
+                    && a.previous_norm()
+                        .is_some_and(|prev| !(a.last_norm() < prev))
+                {
                     a.keep_last();
                 }
                 // near the tolerance after a mix: the next cycle continues this one, to compare

@@ -22,8 +22,8 @@
 
 use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Scaling};
 use super::network::{active_bounds, layout, NetBounds, NetEstimateResult, Periodic};
-use crate::adjoint::periodic::{gradient_network_periodic_from, tangent_network_periodic_many};
 use super::projected_lbfgs::Termination;
+use crate::adjoint::periodic::{gradient_network_periodic_from, tangent_network_periodic_many};
 use crate::adjoint::GradientRun;
 use crate::error::{Result, Tg1dError};
 use crate::identify::{column, data_of, net_tangents, rows_of};

@@ -19,8 +19,8 @@ use super::estimate::{clamped, Callback, EstimateOptions, IterInfo, Method, Prog
 use super::projected_lbfgs::{ProjectedLbfgs, Termination};
 use crate::adjoint::periodic::{gradient_network_periodic_from, PeriodicGradientOptions};
 use crate::adjoint::{misfit_network, GradientRun, InputVector};
-use crate::forward::periodic::{cycle_of, run_network_to_periodic, PeriodicOptions};
 use crate::error::{Result, Tg1dError};
+use crate::forward::periodic::{cycle_of, run_network_to_periodic, PeriodicOptions};
 use crate::network::NetProblem;
 use crate::observe::{Misfit, Observations};
 use crate::params::{NetParam, NetParamSet};
