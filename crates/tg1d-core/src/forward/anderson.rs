@@ -98,63 +98,105 @@ pub(crate) fn weighted_norm(w: &[f64], f: &[f64]) -> f64 {
 pub(crate) fn mix(xs: &[&[f64]], fs: &[&[f64]], w: &[f64]) -> Vec<f64> {
     let k = xs.len() - 1;
     let n = w.len();
-    let (xk, fk) = (xs[k], fs[k]);
-    let mut out: Vec<f64> = xk.iter().zip(fk).map(|(x, f)| x + f).collect();
-    if k == 0 {
-        return out;
-    }
-    // the weighted differences dF_j, orthonormalized (modified Gram–Schmidt): Q R = W dF
-    let mut q: Vec<Vec<f64>> = Vec::with_capacity(k);
-    let mut r = vec![vec![0.0; k]; k];
-    let mut kept: Vec<usize> = Vec::with_capacity(k);
-    for j in 0..k {
-        let mut v: Vec<f64> = (0..n).map(|i| w[i] * (fs[j + 1][i] - fs[j][i])).collect();
-        let norm0 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if !(norm0 > 0.0) || !norm0.is_finite() {
-            continue;
+    let dx: Vec<Vec<f64>> = (0..k)
+        .map(|j| (0..n).map(|i| xs[j + 1][i] - xs[j][i]).collect())
+        .collect();
+    let df: Vec<Vec<f64>> = (0..k)
+        .map(|j| (0..n).map(|i| fs[j + 1][i] - fs[j][i]).collect())
+        .collect();
+    Differences::new(dx, df, w).mix(xs[k], fs[k])
+}
+
+/// Difference pairs `(dX_j, dF_j)` of a fixed-point map and the weighted QR factors of the
+/// `dF_j`: the least squares of Anderson's mix. (Pooling the pairs of several right-hand sides
+/// of one affine map, `dF = (M - I) dX` for each, was tried for the tangents through the periodic
+/// state: on a test map it brought twelve right-hand sides to 7e-10 in 6 sweeps, where each alone
+/// took 30 to 1e-10, then diverged
+/// once pairs of converged iterates, made of round-off, entered the pool; not used.)
+pub(crate) struct Differences {
+    dx: Vec<Vec<f64>>,
+    df: Vec<Vec<f64>>,
+    /// orthonormal columns (modified Gram–Schmidt of `W dF_j` over the kept pairs)
+    q: Vec<Vec<f64>>,
+    /// `R` (upper triangular, over the kept pairs)
+    r: Vec<Vec<f64>>,
+    /// the pairs kept (those that add a direction)
+    kept: Vec<usize>,
+    w: Vec<f64>,
+}
+
+impl Differences {
+    /// Factor the pairs (weights `w`).
+    pub(crate) fn new(dx: Vec<Vec<f64>>, df: Vec<Vec<f64>>, w: &[f64]) -> Differences {
+        let k = df.len();
+        let n = w.len();
+        let mut q: Vec<Vec<f64>> = Vec::with_capacity(k);
+        let mut r = vec![vec![0.0; k]; k];
+        let mut kept: Vec<usize> = Vec::with_capacity(k);
+        for (j, dfj) in df.iter().enumerate() {
+            let mut v: Vec<f64> = (0..n).map(|i| w[i] * dfj[i]).collect();
+            let norm0 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !(norm0 > 0.0) || !norm0.is_finite() {
+                continue;
+            }
+            let col = kept.len();
+            for (c, qc) in q.iter().enumerate() {
+                let d = dot(qc, &v);
+                r[c][col] = d;
+                for (vi, qi) in v.iter_mut().zip(qc) {
+                    *vi -= d * qi;
+                }
+            }
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm <= DROP * norm0 {
+                for row in r.iter_mut() {
+                    row[col] = 0.0;
+                }
+                continue;
+            }
+            r[q.len()][col] = norm;
+            for vi in v.iter_mut() {
+                *vi /= norm;
+            }
+            q.push(v);
+            kept.push(j);
         }
-        for (c, qc) in q.iter().enumerate() {
-            let d = dot(qc, &v);
-            r[c][kept.len()] = d;
-            for (vi, qi) in v.iter_mut().zip(qc) {
-                *vi -= d * qi;
+        Differences {
+            dx,
+            df,
+            q,
+            r,
+            kept,
+            w: w.to_vec(),
+        }
+    }
+
+    /// The mixed iterate from `(x, f = Phi(x) - x)`: `x + f - sum_j gamma_j (dX_j + dF_j)`,
+    /// `gamma = argmin || W (f - dF gamma) ||` (no pair: the plain step).
+    pub(crate) fn mix(&self, x: &[f64], f: &[f64]) -> Vec<f64> {
+        let n = self.w.len();
+        let mut out: Vec<f64> = x.iter().zip(f).map(|(x, f)| x + f).collect();
+        let p = self.kept.len();
+        if p == 0 {
+            return out;
+        }
+        let wf: Vec<f64> = (0..n).map(|i| self.w[i] * f[i]).collect();
+        let mut g: Vec<f64> = self.q.iter().map(|qc| dot(qc, &wf)).collect();
+        for c in (0..p).rev() {
+            let mut s = g[c];
+            for d in c + 1..p {
+                s -= self.r[c][d] * g[d];
+            }
+            g[c] = s / self.r[c][c];
+        }
+        for (c, &j) in self.kept.iter().enumerate() {
+            let gj = g[c];
+            for i in 0..n {
+                out[i] -= gj * (self.dx[j][i] + self.df[j][i]);
             }
         }
-        let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if norm <= DROP * norm0 {
-            for row in r.iter_mut() {
-                row[kept.len()] = 0.0;
-            }
-            continue;
-        }
-        r[q.len()][kept.len()] = norm;
-        for vi in v.iter_mut() {
-            *vi /= norm;
-        }
-        q.push(v);
-        kept.push(j);
+        out
     }
-    let p = kept.len();
-    if p == 0 {
-        return out;
-    }
-    // gamma = R^{-1} Q^T W f_k
-    let wf: Vec<f64> = (0..n).map(|i| w[i] * fk[i]).collect();
-    let mut g: Vec<f64> = q.iter().map(|qc| dot(qc, &wf)).collect();
-    for c in (0..p).rev() {
-        let mut s = g[c];
-        for d in c + 1..p {
-            s -= r[c][d] * g[d];
-        }
-        g[c] = s / r[c][c];
-    }
-    for (c, &j) in kept.iter().enumerate() {
-        let gj = g[c];
-        for i in 0..n {
-            out[i] -= gj * ((xs[j + 1][i] - xs[j][i]) + (fs[j + 1][i] - fs[j][i]));
-        }
-    }
-    out
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
