@@ -86,8 +86,9 @@ pub struct NetEstimateResult {
     /// with `EstimateOptions::periodic`: the cycles run to find the periodic states
     #[serde(default)]
     pub periodic_cycles: u64,
-    /// with `EstimateOptions::periodic`: the backward sweeps of the gradients through the
-    /// periodic state (each a forward and a backward run of the cycle)
+    /// with `EstimateOptions::periodic`: the runs of the cycle made through the periodic state:
+    /// the backward sweeps of the gradients (each a forward and a backward run) and, with
+    /// Gauss–Newton, the tangent runs of the Jacobian's columns (one per column and sweep)
     #[serde(default)]
     pub periodic_sweeps: u64,
 }
