@@ -826,6 +826,21 @@ use tg1d_core::params::{NetParam, NetParamSet};
 use tg1d_tests::builders::net_obs;
 use tg1d_tests::perturb::refs;
 
+/// The bifurcation's cycle and the parameters of the tests through the periodic state: one
+/// outlet's R2, the other's C, a stiffness factor of all three vessels.
+fn windkessel_params() -> (NetProblem, Vec<NetParam>, NetParamSet) {
+    let base = bifurcation().with_n_steps(8000).unwrap();
+    let net = base.network().clone();
+    let named = |n: &str| NetParam::parse(&net, n).unwrap();
+    let params = vec![
+        named("c1.r2"),
+        named("c2.c"),
+        NetParam::factor(&net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
+    ];
+    let set = NetParamSet::new(&base, &params).unwrap();
+    (base, params, set)
+}
+
 /// One cycle from the periodic state of `p`'s parameters, near round-off (start-state change
 /// below 1e-11 relative; the iteration stalls at about 1e-12).
 fn periodic_cycle(p: &NetProblem) -> NetProblem {
@@ -852,18 +867,7 @@ fn periodic_cycle(p: &NetProblem) -> NetProblem {
 /// periodic one exists; plain sweeps converge to the same gradient, in more sweeps.
 #[test]
 fn the_gradient_through_the_periodic_state_matches_central_differences() {
-    let base = bifurcation().with_n_steps(8000).unwrap();
-    let net = base.network().clone();
-    let named = |n: &str| NetParam::parse(&net, n).unwrap();
-    let set = NetParamSet::new(
-        &base,
-        &[
-            named("c1.r2"),
-            named("c2.c"),
-            NetParam::factor(&net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
-        ],
-    )
-    .unwrap();
+    let (base, _, set) = windkessel_params();
     let p = periodic_cycle(&base);
     let obs = net_obs(&p);
     let o = refs(&obs);
@@ -939,15 +943,7 @@ fn the_gradient_through_the_periodic_state_matches_central_differences() {
 fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
     use tg1d_core::optim::{estimate_network, EstimateOptions, Method, NetBounds};
     use tg1d_tests::builders::flux_data;
-    let base = bifurcation().with_n_steps(8000).unwrap();
-    let net = base.network().clone();
-    let named = |n: &str| NetParam::parse(&net, n).unwrap();
-    let params = vec![
-        named("c1.r2"),
-        named("c2.c"),
-        NetParam::factor(&net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
-    ];
-    let set = NetParamSet::new(&base, &params).unwrap();
+    let (base, params, set) = windkessel_params();
     let truth_x = set.get(&base).unwrap();
     let truth = periodic_cycle(&base);
     let data = flux_data(&truth, &net_obs(&truth));
@@ -1070,18 +1066,7 @@ fn estimation_on_the_periodic_state_recovers_a_windkessel_twin() {
 fn tangents_through_the_periodic_state_match_the_adjoint_and_central_differences() {
     use tg1d_core::adjoint::periodic::tangent_network_periodic_many;
     use tg1d_tests::builders::model_values;
-    let base = bifurcation().with_n_steps(8000).unwrap();
-    let net = base.network().clone();
-    let named = |n: &str| NetParam::parse(&net, n).unwrap();
-    let set = NetParamSet::new(
-        &base,
-        &[
-            named("c1.r2"),
-            named("c2.c"),
-            NetParam::factor(&net, "stiffness", &["p.beta0", "c1.beta0", "c2.beta0"]).unwrap(),
-        ],
-    )
-    .unwrap();
+    let (base, _, set) = windkessel_params();
     let p = periodic_cycle(&base);
     let obs = net_obs(&p);
     let o = refs(&obs);

@@ -137,7 +137,7 @@ pub fn identifiability_network_periodic(
     rtol: f64,
 ) -> Result<(Identifiability, Vec<SiteSensitivity>, NetProblem)> {
     use crate::adjoint::periodic::{tangent_network_periodic_many, PeriodicGradientOptions};
-    use crate::forward::periodic::{cycle_of, run_network_to_periodic, PeriodicOptions};
+    use crate::forward::periodic::{require_one_cycle, run_network_to_periodic, PeriodicOptions};
     let set = NetParamSet::new(problem, params)?;
     check_size(set.len())?;
     let opts = PeriodicGradientOptions {
@@ -145,27 +145,8 @@ pub fn identifiability_network_periodic(
         ..PeriodicGradientOptions::default()
     };
     opts.validate()?;
-    let (_, spc) = cycle_of(problem)?;
-    if problem.n_steps() != spc {
-        return Err(Tg1dError::input(
-            "n_steps",
-            format!(
-                "is {} but the analysis of periodic data is of one cycle of {spc} steps (T / dt) -- give n_steps = {spc} and data over that cycle",
-                problem.n_steps()
-            ),
-        ));
-    }
-    let run = run_network_to_periodic(
-        problem,
-        &PeriodicOptions {
-            tol_mmhg: None,
-            rtol: Some(rtol),
-            max_cycles: 300,
-            every: None,
-            require_converged: true,
-            anderson: 5,
-        },
-    )?;
+    require_one_cycle(problem)?;
+    let run = run_network_to_periodic(problem, &PeriodicOptions::searched(rtol))?;
     let cycle = run.next_problem();
     let ds = (0..set.len())
         .map(|j| set.pushforward(&cycle, j))

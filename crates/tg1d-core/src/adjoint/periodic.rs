@@ -73,6 +73,58 @@ impl PeriodicGradientOptions {
     }
 }
 
+/// A gradient run of `problem` with the `beta1` adjoints `beta1` asks for (None: every one).
+fn new_run(
+    problem: &NetProblem,
+    obs: &[(usize, &Observations)],
+    budget: Option<usize>,
+    beta1: Option<&[bool]>,
+) -> Result<GradientRun> {
+    let mut run = GradientRun::new_network(problem, obs, budget)?;
+    if let Some(b) = beta1 {
+        run.beta1_wanted(b)?;
+    }
+    Ok(run)
+}
+
+/// Every vessel's node count.
+fn n_nodes_of(problem: &NetProblem) -> Vec<usize> {
+    let net = problem.network();
+    (0..net.len())
+        .map(|v| net.vessel(v).mesh.n_nodes())
+        .collect()
+}
+
+/// The residual `d = F(x) - x` of a fixed-point iterate and its size relative to `F(x)` in the
+/// weights `w` (0 when `F(x) = 0`).
+fn residual(w: &[f64], f: &[f64], x: &[f64]) -> (Vec<f64>, f64) {
+    let d: Vec<f64> = f.iter().zip(x).map(|(f, x)| f - x).collect();
+    let nf = weighted_norm(w, f);
+    let res = if nf > 0.0 {
+        weighted_norm(w, &d) / nf
+    } else {
+        0.0
+    };
+    (d, res)
+}
+
+/// The next iterate after `(x, F(x))` with residual `d`: `F(x)` plainly (`anderson = 0`), else
+/// Anderson's mix with the pairs held.
+fn next_iterate(
+    anderson: usize,
+    acc: &mut Anderson,
+    x: Vec<f64>,
+    f: Vec<f64>,
+    d: Vec<f64>,
+) -> Vec<f64> {
+    if anderson == 0 {
+        f
+    } else {
+        acc.push(x, d);
+        acc.next()
+    }
+}
+
 /// The outcome of [`gradient_network_periodic`].
 #[derive(Clone, Debug)]
 pub struct PeriodicGradient {
@@ -104,10 +156,7 @@ pub fn gradient_network_periodic(
     opts: &PeriodicGradientOptions,
 ) -> Result<PeriodicGradient> {
     opts.validate()?;
-    let mut run = GradientRun::new_network(problem, obs, budget)?;
-    if let Some(b) = beta1 {
-        run.beta1_wanted(b)?;
-    }
+    let mut run = new_run(problem, obs, budget, beta1)?;
     let misfit = run.forward()?;
     gradient_network_periodic_from(problem, obs, budget, beta1, opts, misfit, &mut run)
 }
@@ -127,11 +176,11 @@ pub fn gradient_network_periodic_from(
     run: &mut GradientRun,
 ) -> Result<PeriodicGradient> {
     opts.validate()?;
-    let net = problem.network();
-    let n_nodes: Vec<usize> = (0..net.len())
-        .map(|v| net.vessel(v).mesh.n_nodes())
+    let n_nodes = n_nodes_of(problem);
+    let w: Vec<f64> = state_weights(problem.network())
+        .iter()
+        .map(|w| 1.0 / w)
         .collect();
-    let w: Vec<f64> = state_weights(net).iter().map(|w| 1.0 / w).collect();
     let mut acc = Anderson::new(opts.anderson.max(1), w.clone());
     let mut mu = vec![0.0; w.len()];
     let mut residuals = Vec::new();
@@ -144,13 +193,7 @@ pub fn gradient_network_periodic_from(
                 .map(|g| (g.initial_area.clone(), g.initial_flux.clone()))
                 .collect::<Vec<_>>(),
         );
-        let d: Vec<f64> = f.iter().zip(&mu).map(|(f, m)| f - m).collect();
-        let nf = weighted_norm(&w, &f);
-        let res = if nf > 0.0 {
-            weighted_norm(&w, &d) / nf
-        } else {
-            0.0
-        };
+        let (d, res) = residual(&w, &f, &mu);
         residuals.push(res);
         let converged = res <= opts.rtol;
         if converged || sweep >= opts.max_sweeps {
@@ -167,17 +210,9 @@ pub fn gradient_network_periodic_from(
                 converged,
             });
         }
-        if opts.anderson == 0 {
-            mu = f;
-        } else {
-            acc.push(std::mem::take(&mut mu), d);
-            mu = acc.next();
-        }
+        mu = next_iterate(opts.anderson, &mut acc, std::mem::take(&mut mu), f, d);
         sweep += 1;
-        let mut run = GradientRun::new_network(problem, obs, budget)?;
-        if let Some(b) = beta1 {
-            run.beta1_wanted(b)?;
-        }
+        let mut run = new_run(problem, obs, budget, beta1)?;
         run.set_terminal_adjoint(Some(&unflatten(&mu, &n_nodes)))?;
         run.forward()?;
         grads = run.backward_network()?;
@@ -216,11 +251,8 @@ pub fn tangent_network_periodic_many(
     opts: &PeriodicGradientOptions,
 ) -> Result<PeriodicTangents> {
     opts.validate()?;
-    let net = problem.network();
-    let n_nodes: Vec<usize> = (0..net.len())
-        .map(|v| net.vessel(v).mesh.n_nodes())
-        .collect();
-    let w = state_weights(net);
+    let n_nodes = n_nodes_of(problem);
+    let w = state_weights(problem.network());
     let nd = ds.len();
     let mut dirs: Vec<Vec<InputVector>> = ds.to_vec();
     for d in dirs.iter_mut() {
@@ -245,24 +277,13 @@ pub fn tangent_network_periodic_many(
             for (&j, run) in chunk.iter().zip(out) {
                 sweeps[j] += 1;
                 let f = flatten(&run.d_end);
-                let d: Vec<f64> = f.iter().zip(&dx[j]).map(|(f, x)| f - x).collect();
-                let nf = weighted_norm(&w, &f);
-                let res = if nf > 0.0 {
-                    weighted_norm(&w, &d) / nf
-                } else {
-                    0.0
-                };
+                let (d, res) = residual(&w, &f, &dx[j]);
                 residuals[j] = res;
                 runs[j] = Some(run);
                 if res <= opts.rtol || sweeps[j] >= opts.max_sweeps {
                     continue;
                 }
-                if opts.anderson == 0 {
-                    dx[j] = f;
-                } else {
-                    acc[j].push(std::mem::take(&mut dx[j]), d);
-                    dx[j] = acc[j].next();
-                }
+                dx[j] = next_iterate(opts.anderson, &mut acc[j], std::mem::take(&mut dx[j]), f, d);
                 for (g, (a, q)) in dirs[j].iter_mut().zip(unflatten(&dx[j], &n_nodes)) {
                     g.initial_area = a;
                     g.initial_flux = q;

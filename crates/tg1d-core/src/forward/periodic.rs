@@ -335,6 +335,39 @@ pub fn cycle_of(problem: &NetProblem) -> Result<(f64, usize)> {
     Ok((t, k as usize))
 }
 
+/// The check of a problem of data of the periodic state (estimation and identifiability with
+/// `periodic`): it is one cycle, `n_steps = T / dt` ([`cycle_of`]); else an `Input` error naming
+/// `n_steps`. Returns the steps of the cycle.
+pub fn require_one_cycle(problem: &NetProblem) -> Result<usize> {
+    let (_, spc) = cycle_of(problem)?;
+    if problem.n_steps() != spc {
+        return Err(Tg1dError::input(
+            "n_steps",
+            format!(
+                "is {} but data of the periodic state are fitted and analysed over one cycle of {spc} steps (T / dt) \
+                 from the periodic state -- give n_steps = {spc} and data over that cycle",
+                problem.n_steps()
+            ),
+        ));
+    }
+    Ok(spc)
+}
+
+impl PeriodicOptions {
+    /// The search of a periodic state inside estimation and identifiability: the relative
+    /// criterion `rtol` alone, Anderson with memory 5, at most 200 cycles, an error at the cap.
+    pub fn searched(rtol: f64) -> PeriodicOptions {
+        PeriodicOptions {
+            tol_mmhg: None,
+            rtol: Some(rtol),
+            max_cycles: 200,
+            every: None,
+            require_converged: true,
+            anderson: 5,
+        }
+    }
+}
+
 /// The states kept of a cycle of `steps` steps: every `every`-th (given or about
 /// [`KEPT_PER_CYCLE`]).
 fn every_of(opts: &PeriodicOptions, steps: usize) -> usize {

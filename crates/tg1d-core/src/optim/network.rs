@@ -20,7 +20,7 @@ use super::projected_lbfgs::{ProjectedLbfgs, Termination};
 use crate::adjoint::periodic::{gradient_network_periodic_from, PeriodicGradientOptions};
 use crate::adjoint::{misfit_network, GradientRun, InputVector};
 use crate::error::{Result, Tg1dError};
-use crate::forward::periodic::{cycle_of, run_network_to_periodic, PeriodicOptions};
+use crate::forward::periodic::{require_one_cycle, run_network_to_periodic, PeriodicOptions};
 use crate::network::NetProblem;
 use crate::observe::{Misfit, Observations};
 use crate::params::{NetParam, NetParamSet};
@@ -159,26 +159,9 @@ impl Periodic {
                 ),
             ));
         }
-        let (_, spc) = cycle_of(base)?;
-        if base.n_steps() != spc {
-            return Err(Tg1dError::input(
-                "n_steps",
-                format!(
-                    "is {} but with periodic the problem is one cycle of {spc} steps (T / dt) from the periodic state -- \
-                     give n_steps = {spc} and data over that cycle",
-                    base.n_steps()
-                ),
-            ));
-        }
+        require_one_cycle(base)?;
         Ok(Some(Periodic {
-            driver: PeriodicOptions {
-                tol_mmhg: None,
-                rtol: Some(opts.periodic_rtol),
-                max_cycles: 200,
-                every: None,
-                require_converged: true,
-                anderson: 5,
-            },
+            driver: PeriodicOptions::searched(opts.periodic_rtol),
             adjoint: PeriodicGradientOptions {
                 rtol: opts.periodic_rtol,
                 ..PeriodicGradientOptions::default()
